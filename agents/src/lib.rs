@@ -1,0 +1,1 @@
+//! hhma-agents: vehicle computers, planners and the in-process mission loop.

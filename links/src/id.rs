@@ -1,0 +1,78 @@
+//! Vehicle identifiers: `uav`, `f<k>/usv`, `f<k>/uuv<i>` (design.md, Zenoh keys).
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::str::FromStr;
+
+/// One vehicle of the system. Ordering is the fixed processing order of the sim
+/// (design principle 4): UAV first, then formations in index order, USV before UUVs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub enum VehicleId {
+    /// The single UAV.
+    Uav,
+    /// The USV of formation `f`.
+    Usv { f: u8 },
+    /// UUV `i` (1-based, as in `f0/uuv1`) of formation `f`.
+    Uuv { f: u8, i: u8 },
+}
+
+impl VehicleId {
+    /// Formation index, if the vehicle belongs to one.
+    pub fn formation(&self) -> Option<u8> {
+        match *self {
+            VehicleId::Uav => None,
+            VehicleId::Usv { f } | VehicleId::Uuv { f, .. } => Some(f),
+        }
+    }
+}
+
+impl fmt::Display for VehicleId {
+    fn fmt(&self, out: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            VehicleId::Uav => write!(out, "uav"),
+            VehicleId::Usv { f } => write!(out, "f{f}/usv"),
+            VehicleId::Uuv { f, i } => write!(out, "f{f}/uuv{i}"),
+        }
+    }
+}
+
+/// A string that is not a vehicle id.
+#[derive(Debug, thiserror::Error)]
+#[error("'{0}' is not a vehicle id (expected 'uav', 'f<k>/usv' or 'f<k>/uuv<i>')")]
+pub struct IdParseError(pub String);
+
+impl FromStr for VehicleId {
+    type Err = IdParseError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad = || IdParseError(s.to_string());
+        if s == "uav" {
+            return Ok(VehicleId::Uav);
+        }
+        let (form, rest) = s.split_once('/').ok_or_else(bad)?;
+        let f: u8 = form.strip_prefix('f').and_then(|n| n.parse().ok()).ok_or_else(bad)?;
+        if rest == "usv" {
+            return Ok(VehicleId::Usv { f });
+        }
+        let i: u8 = rest
+            .strip_prefix("uuv")
+            .and_then(|n| n.parse().ok())
+            .filter(|&i| i >= 1)
+            .ok_or_else(bad)?;
+        Ok(VehicleId::Uuv { f, i })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn display_and_parse_round_trip() {
+        for id in [VehicleId::Uav, VehicleId::Usv { f: 3 }, VehicleId::Uuv { f: 0, i: 2 }] {
+            assert_eq!(id.to_string().parse::<VehicleId>().unwrap(), id);
+        }
+        for bad in ["", "uav2", "f/usv", "f0/uuv0", "f0/uuv", "g0/usv", "f0/ship"] {
+            assert!(bad.parse::<VehicleId>().is_err(), "{bad}");
+        }
+    }
+}
