@@ -6,5 +6,6 @@
 
 pub mod id;
 pub mod msg;
+pub mod rng;
 
 pub use id::{IdParseError, VehicleId};

@@ -5,5 +5,6 @@
 //! deterministic: the same seed gives the same episode.
 
 pub mod geom;
-pub mod rng;
 pub mod uuv;
+
+pub use hhma_links::rng;
