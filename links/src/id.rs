@@ -49,7 +49,10 @@ impl FromStr for VehicleId {
             return Ok(VehicleId::Uav);
         }
         let (form, rest) = s.split_once('/').ok_or_else(bad)?;
-        let f: u8 = form.strip_prefix('f').and_then(|n| n.parse().ok()).ok_or_else(bad)?;
+        let f: u8 = form
+            .strip_prefix('f')
+            .and_then(|n| n.parse().ok())
+            .ok_or_else(bad)?;
         if rest == "usv" {
             return Ok(VehicleId::Usv { f });
         }
@@ -68,10 +71,16 @@ mod tests {
 
     #[test]
     fn display_and_parse_round_trip() {
-        for id in [VehicleId::Uav, VehicleId::Usv { f: 3 }, VehicleId::Uuv { f: 0, i: 2 }] {
+        for id in [
+            VehicleId::Uav,
+            VehicleId::Usv { f: 3 },
+            VehicleId::Uuv { f: 0, i: 2 },
+        ] {
             assert_eq!(id.to_string().parse::<VehicleId>().unwrap(), id);
         }
-        for bad in ["", "uav2", "f/usv", "f0/uuv0", "f0/uuv", "g0/usv", "f0/ship"] {
+        for bad in [
+            "", "uav2", "f/usv", "f0/uuv0", "f0/uuv", "g0/usv", "f0/ship",
+        ] {
             assert!(bad.parse::<VehicleId>().is_err(), "{bad}");
         }
     }

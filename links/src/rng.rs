@@ -32,7 +32,11 @@ mod tests {
         let a: Vec<u64> = stream(7, "sonar", 1).random_iter().take(4).collect();
         let b: Vec<u64> = stream(7, "sonar", 1).random_iter().take(4).collect();
         assert_eq!(a, b);
-        for other in [stream(8, "sonar", 1), stream(7, "sonaR", 1), stream(7, "sonar", 2)] {
+        for other in [
+            stream(8, "sonar", 1),
+            stream(7, "sonaR", 1),
+            stream(7, "sonar", 2),
+        ] {
             let c: Vec<u64> = other.random_iter().take(4).collect();
             assert_ne!(a, c);
         }
