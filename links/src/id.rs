@@ -37,7 +37,7 @@ impl fmt::Display for VehicleId {
 }
 
 /// A string that is not a vehicle id.
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, PartialEq, Eq, thiserror::Error)]
 #[error("'{0}' is not a vehicle id (expected 'uav', 'f<k>/usv' or 'f<k>/uuv<i>')")]
 pub struct IdParseError(pub String);
 

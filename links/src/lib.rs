@@ -9,9 +9,11 @@ pub mod channel;
 pub mod config;
 pub mod emulator;
 pub mod id;
+pub mod keys;
 pub mod msg;
 pub mod rf;
 pub mod rng;
+pub mod wire;
 
 pub use config::{
     AcousticConfig, AcousticModel, ConfigError, LinkConfig, LinkConfigError, RfConfig,

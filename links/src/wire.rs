@@ -1,0 +1,324 @@
+//! The one versioned envelope every message travels in, over Zenoh and through the
+//! in-process emulator alike (design.md "Zenoh", "Messages").
+//!
+//! Layout: `b"HM"`, one version byte, then postcard of `(tick, sender, body)`.
+//! The magic lets a receiver tell a stray publisher from a garbled frame; the version
+//! byte lets two builds refuse each other with a clear error instead of misreading.
+//! Decoding never panics: every failure is a [`DecodeError`] the node counts and logs.
+
+use crate::msg::{Actuators, Clock, LinkMsg, UavSensors, UsvSensors, UuvSensors};
+use crate::VehicleId;
+use serde::{Deserialize, Serialize};
+
+/// First two bytes of every encoded envelope.
+pub const MAGIC: [u8; 2] = *b"HM";
+/// Wire format version; bump on any change to the envelope or a message body.
+pub const VERSION: u8 = 1;
+/// Bytes before the postcard payload.
+pub const HEADER_LEN: usize = MAGIC.len() + 1;
+
+/// One message with its routing facts: the tick it belongs to and who sent it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Envelope {
+    pub tick: u64,
+    pub sender: VehicleId,
+    pub body: Body,
+}
+
+/// Every message kind; see [`crate::msg`] for each body's meaning.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Body {
+    Clock(Clock),
+    UuvSensors(UuvSensors),
+    UsvSensors(UsvSensors),
+    UavSensors(UavSensors),
+    Actuators(Actuators),
+    /// A vehicle-to-vehicle message; only these cross the emulated channels.
+    Link(LinkMsg),
+}
+
+/// Why bytes are not an envelope. Each cause is its own variant so nodes can count
+/// them apart (a version mismatch means a stale build, not a noisy channel).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum DecodeError {
+    #[error("message too short: {0} bytes, the header alone is {HEADER_LEN}")]
+    TooShort(usize),
+    #[error("bad magic {0:02x?}, expected {MAGIC:02x?} (\"HM\")")]
+    BadMagic([u8; 2]),
+    #[error("wire version mismatch: got {got}, expected {expected}")]
+    VersionMismatch { got: u8, expected: u8 },
+    #[error("malformed message body: {0}")]
+    Malformed(String),
+    #[error("{0} trailing bytes after the message")]
+    TrailingBytes(usize),
+}
+
+/// Encodes an envelope. Cannot fail: every body serialises with postcard.
+pub fn encode(env: &Envelope) -> Vec<u8> {
+    let mut out = Vec::with_capacity(64);
+    out.extend_from_slice(&MAGIC);
+    out.push(VERSION);
+    // Serialise a borrowed tuple so the envelope's struct layout is not part of the
+    // format: (tick, sender, body) is.
+    postcard::to_io(&(env.tick, env.sender, &env.body), &mut out)
+        .expect("postcard serialisation into a Vec cannot fail");
+    out
+}
+
+/// Encodes a link message from `sender` at `tick`: the frame payload a vehicle
+/// publishes on its tx key. Clones the message (link messages are small).
+pub fn encode_link(tick: u64, sender: VehicleId, msg: &LinkMsg) -> Vec<u8> {
+    encode(&Envelope {
+        tick,
+        sender,
+        body: Body::Link(msg.clone()),
+    })
+}
+
+/// Decodes an envelope, checking magic, version and that nothing trails the body.
+pub fn decode(bytes: &[u8]) -> Result<Envelope, DecodeError> {
+    let (header, payload) = bytes
+        .split_at_checked(HEADER_LEN)
+        .ok_or(DecodeError::TooShort(bytes.len()))?;
+    let magic = [header[0], header[1]];
+    if magic != MAGIC {
+        return Err(DecodeError::BadMagic(magic));
+    }
+    if header[2] != VERSION {
+        return Err(DecodeError::VersionMismatch {
+            got: header[2],
+            expected: VERSION,
+        });
+    }
+    let ((tick, sender, body), rest): ((u64, VehicleId, Body), &[u8]) =
+        postcard::take_from_bytes(payload).map_err(|e| DecodeError::Malformed(e.to_string()))?;
+    if !rest.is_empty() {
+        return Err(DecodeError::TrailingBytes(rest.len()));
+    }
+    Ok(Envelope { tick, sender, body })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::*;
+    use proptest::array::{uniform2, uniform3, uniform4, uniform5};
+    use proptest::collection::vec;
+    use proptest::option;
+    use proptest::prelude::*;
+    use rand::{Rng, RngCore};
+
+    fn f64s() -> impl Strategy<Value = f64> {
+        -1e9..1e9f64
+    }
+
+    fn f32s() -> impl Strategy<Value = f32> {
+        -1e6..1e6f32
+    }
+
+    fn vehicle() -> impl Strategy<Value = VehicleId> {
+        prop_oneof![
+            Just(VehicleId::Uav),
+            any::<u8>().prop_map(|f| VehicleId::Usv { f }),
+            (any::<u8>(), 1..=u8::MAX).prop_map(|(f, i)| VehicleId::Uuv { f, i }),
+        ]
+    }
+
+    fn command() -> impl Strategy<Value = Command> {
+        prop_oneof![
+            uniform5(f64s()).prop_map(Command::UuvAccel),
+            (uniform3(f64s()), f64s())
+                .prop_map(|(vel, heading)| Command::UuvVelocity { vel, heading }),
+            uniform2(f64s()).prop_map(Command::UsvVelocity),
+            uniform2(f64s()).prop_map(Command::UavVelocity),
+            Just(Command::Hold),
+        ]
+    }
+
+    fn summary() -> impl Strategy<Value = FormationSummary> {
+        (
+            any::<u8>(),
+            any::<u64>(),
+            uniform2(f32s()),
+            uniform4(f32s()),
+            vec(uniform3(f32s()), 0..4),
+            vec(uniform3(f32s()), 0..4),
+            any::<bool>(),
+        )
+            .prop_map(
+                |(formation, tick, usv, estimate, uuvs, detections, overridden)| FormationSummary {
+                    formation,
+                    tick,
+                    usv,
+                    estimate,
+                    uuvs,
+                    detections,
+                    overridden,
+                },
+            )
+    }
+
+    fn link_msg() -> impl Strategy<Value = LinkMsg> {
+        let action = prop_oneof![
+            uniform4(f32s()).prop_map(OverrideAction::Estimate),
+            (vehicle(), uniform3(f32s()))
+                .prop_map(|(uuv, point)| OverrideAction::Mtp { uuv, point }),
+            Just(OverrideAction::Clear),
+        ];
+        prop_oneof![
+            (
+                any::<u64>(),
+                uniform5(f32s()),
+                uniform5(f32s()),
+                uniform4(f32s())
+            )
+                .prop_map(|(tick, pose, vel, kappa)| LinkMsg::Report(UuvReport {
+                    tick,
+                    pose,
+                    vel,
+                    kappa
+                })),
+            (any::<u32>(), vec(uniform3(f32s()), 1..=MAX_WAYPOINTS))
+                .prop_map(|(seq, waypoints)| LinkMsg::Mtp(MtpCommand { seq, waypoints })),
+            summary().prop_map(LinkMsg::Summary),
+            (any::<u64>(), vec(summary(), 0..4))
+                .prop_map(|(tick, formations)| LinkMsg::Hcc(HccSummary { tick, formations })),
+            (any::<u8>(), action)
+                .prop_map(|(formation, action)| LinkMsg::Override(Override { formation, action })),
+        ]
+    }
+
+    fn body() -> impl Strategy<Value = Body> {
+        prop_oneof![
+            (any::<u64>(), f64s()).prop_map(|(tick, time)| Body::Clock(Clock { tick, time })),
+            (uniform5(f64s()), uniform5(f64s()), uniform4(f64s()))
+                .prop_map(|(pose, vel, kappa)| Body::UuvSensors(UuvSensors { pose, vel, kappa })),
+            (
+                uniform3(f64s()),
+                uniform3(f64s()),
+                option::of(uniform3(f64s()))
+            )
+                .prop_map(|(pose, vel, oracle_target)| Body::UsvSensors(UsvSensors {
+                    pose,
+                    vel,
+                    oracle_target
+                })),
+            (uniform3(f64s()), f64s())
+                .prop_map(|(pos, heading)| Body::UavSensors(UavSensors { pos, heading })),
+            (any::<u64>(), any::<u32>(), command()).prop_map(|(tick, frames_sent, command)| {
+                Body::Actuators(Actuators {
+                    tick,
+                    frames_sent,
+                    command,
+                })
+            }),
+            link_msg().prop_map(Body::Link),
+        ]
+    }
+
+    fn envelope() -> impl Strategy<Value = Envelope> {
+        (any::<u64>(), vehicle(), body()).prop_map(|(tick, sender, body)| Envelope {
+            tick,
+            sender,
+            body,
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+
+        #[test]
+        fn round_trip_every_message(env in envelope()) {
+            let bytes = encode(&env);
+            prop_assert_eq!(&bytes[..3], b"HM\x01");
+            prop_assert_eq!(decode(&bytes), Ok(env));
+        }
+
+        #[test]
+        fn encode_link_matches_the_envelope(tick in any::<u64>(), sender in vehicle(), msg in link_msg()) {
+            let env = Envelope { tick, sender, body: Body::Link(msg.clone()) };
+            prop_assert_eq!(encode_link(tick, sender, &msg), encode(&env));
+        }
+
+        #[test]
+        fn every_truncation_is_an_error(env in envelope()) {
+            let bytes = encode(&env);
+            for n in 0..bytes.len() {
+                prop_assert!(decode(&bytes[..n]).is_err(), "prefix {} of {} decoded", n, bytes.len());
+            }
+            let mut longer = bytes.clone();
+            longer.push(0);
+            prop_assert_eq!(decode(&longer), Err(DecodeError::TrailingBytes(1)));
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(10_000))]
+
+        /// Bodies of random bytes behind a valid header: whatever they are, no panic
+        /// (and anything accepted re-decodes identically).
+        #[test]
+        fn random_bodies_never_panic(tail in vec(any::<u8>(), 0..128)) {
+            let mut bytes = b"HM\x01".to_vec();
+            bytes.extend_from_slice(&tail);
+            if let Ok(env) = decode(&bytes) {
+                prop_assert_eq!(decode(&encode(&env)), Ok(env));
+            }
+        }
+    }
+
+    #[test]
+    fn random_byte_strings_are_errors() {
+        let mut rng = crate::rng::stream(0, "test/wire", 0);
+        for _ in 0..10_000 {
+            let mut bytes = vec![0u8; rng.random_range(0..96)];
+            rng.fill_bytes(&mut bytes);
+            // A random string starts with b"HM\x01" with probability 2⁻²⁴; skip those.
+            if bytes.starts_with(b"HM\x01") {
+                continue;
+            }
+            assert!(decode(&bytes).is_err(), "{bytes:02x?}");
+        }
+    }
+
+    fn sample() -> Vec<u8> {
+        encode(&Envelope {
+            tick: 7,
+            sender: VehicleId::Uav,
+            body: Body::Clock(Clock { tick: 7, time: 7.0 }),
+        })
+    }
+
+    #[test]
+    fn header_errors_are_distinct() {
+        assert_eq!(decode(b"HM"), Err(DecodeError::TooShort(2)));
+        let mut bytes = sample();
+        bytes[2] = 9;
+        assert_eq!(
+            decode(&bytes),
+            Err(DecodeError::VersionMismatch {
+                got: 9,
+                expected: VERSION
+            })
+        );
+        bytes[0] = b'X';
+        assert_eq!(decode(&bytes), Err(DecodeError::BadMagic(*b"XM")));
+        let mut bytes = sample();
+        bytes.truncate(5);
+        assert!(matches!(decode(&bytes), Err(DecodeError::Malformed(_))));
+    }
+
+    #[test]
+    fn uuv_report_fits_a_small_acoustic_frame() {
+        let report = LinkMsg::Report(UuvReport {
+            tick: 1000,
+            pose: [1.0; 5],
+            vel: [1.0; 5],
+            kappa: [1.0; 4],
+        });
+        let n = encode_link(1000, VehicleId::Uuv { f: 0, i: 1 }, &report).len();
+        // 3 header + 2 tick + 3 sender + 2 variants + 2 tick + 14·4 floats = 68 bytes:
+        // ≈ 0.54 s at 1 kbit/s.
+        assert_eq!(n, 68);
+    }
+}
