@@ -108,3 +108,133 @@ impl PhysicalModel {
         -(bits * (-self.ber(d)).ln_1p()).exp_m1()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::LinkConfig;
+    use crate::emulator::{DropReason, Fate, Frame, FrameEmulator, Link};
+    use crate::VehicleId;
+
+    /// A deliberately weak modem so the packet error rate changes over 1–1.5 km:
+    /// SL 130 dB, f = 10 kHz (log10 f = 1), B = 4 kHz, 1000 bit/s, k = 1.5,
+    /// shipping 0.5, wind 4 m/s (√w = 2), 64-byte frames.
+    fn weak() -> PhysicalConfig {
+        PhysicalConfig {
+            source_level: 130.0,
+            carrier_khz: 10.0,
+            bandwidth_khz: 4.0,
+            spreading: 1.5,
+            shipping: 0.5,
+            wind: 4.0,
+        }
+    }
+
+    fn close(got: f64, want: f64, rel: f64) {
+        assert!(
+            (got - want).abs() <= rel * want.abs(),
+            "got {got}, want {want}"
+        );
+    }
+
+    /// The computation by hand (a calculator, step by step), f = 10 kHz:
+    ///
+    /// Thorp: 0.11·100/101 + 44·100/4200 + 2.75e-4·100 + 0.003
+    ///      = 0.108911 + 1.047619 + 0.0275 + 0.003 = 1.187030 dB/km.
+    /// Urick: turbulence 17 − 30 = −13; shipping 40 + 0 + 26 − 60·log10(10.03) = 5.921944;
+    ///        wind 50 + 15 + 20 − 40·log10(10.4) = 44.318666; thermal −15 + 20 = 5;
+    ///        10·log10(10^−1.3 + 10^0.5922 + 10^4.4319 + 10^0.5) = 44.319811 dB re µPa²/Hz.
+    /// In-band noise: 44.319811 + 10·log10(4000) = 44.319811 + 36.020600 = 80.340411 dB.
+    ///
+    /// Per distance, TL = 15·log10 d + 1.187030·d/1000, SNR = 130 − TL − 80.340411,
+    /// Eb/N0 = 10^(SNR/10)·B/R = 10^(SNR/10)·4, BER = ½·erfc(√(Eb/N0)),
+    /// PER = 1 − (1 − BER)^(8·64):
+    ///
+    /// | d (m) | 15·log10 d | α·d/1000 | TL        | SNR (dB) | Eb/N0    | BER         | PER      |
+    /// |------:|-----------:|---------:|----------:|---------:|---------:|------------:|---------:|
+    /// | 1000  | 45.000000  | 1.187030 | 46.187030 | 3.472560 | 8.898482 | 1.228875e-5 | 0.006272 |
+    /// | 1300  | 46.709150  | 1.543139 | 48.252289 | 1.407300 | 5.530826 | 4.406578e-4 | 0.202016 |
+    /// | 1500  | 47.641369  | 1.780545 | 49.421914 | 0.237676 | 4.225008 | 1.825201e-3 | 0.607554 |
+    #[test]
+    fn physical_per_matches_hand_computation() {
+        close(thorp_db_per_km(10.0), 1.187030, 1e-6);
+        close(urick_noise_db(10.0, 0.5, 4.0), 44.319811, 1e-7);
+        let m = PhysicalModel::new(&weak(), 1000.0);
+        for (d, tl, snr, ber, per) in [
+            (1000.0, 46.187030, 3.472560, 1.228875e-5, 0.006272),
+            (1300.0, 48.252289, 1.407300, 4.406578e-4, 0.202016),
+            (1500.0, 49.421914, 0.237676, 1.825201e-3, 0.607554),
+        ] {
+            close(m.transmission_loss_db(d), tl, 1e-7);
+            close(m.snr_db(d), snr, 1e-5);
+            close(m.ber(d), ber, 1e-5);
+            close(m.per(d, 64), per, 1e-4);
+        }
+    }
+
+    #[test]
+    fn physical_per_rises_monotonically_with_distance_and_size() {
+        let m = PhysicalModel::new(&weak(), 1000.0);
+        let mut last = 0.0;
+        for k in 0..=4000 {
+            let d = k as f64; // 0 .. 4 km in 1 m steps
+            let per = m.per(d, 64);
+            assert!(
+                (0.0..=1.0).contains(&per) && per >= last,
+                "PER {per} at {d} m after {last}"
+            );
+            last = per;
+        }
+        assert!(last > 0.999, "PER at 4 km is {last}");
+        assert!(m.per(1300.0, 16) < m.per(1300.0, 64));
+        assert_eq!(m.per(0.5, 64), m.per(1.0, 64), "below 1 m is taken as 1 m");
+    }
+
+    #[test]
+    fn emulated_physical_loss_rate_follows_the_per() {
+        let mut cfg = LinkConfig::default();
+        cfg.acoustic.model = AcousticModel::Physical;
+        cfg.acoustic.bitrate = 1000.0;
+        cfg.acoustic.physical = weak();
+        cfg.validate().unwrap();
+        let mut emu = FrameEmulator::new(&cfg, 21);
+        let n = 20_000;
+        for k in 0..n {
+            let f = Frame {
+                link: Link::Acoustic,
+                src: VehicleId::Uuv { f: 0, i: 2 },
+                dst: VehicleId::Usv { f: 0 },
+                send_time: k as f64,
+                src_pos: [1300.0, 0.0, 0.0],
+                dst_pos: [0.0; 3],
+                payload: vec![0; 64],
+            };
+            if let Fate::Dropped(reason) = emu.decide(&f) {
+                assert_eq!(reason, DropReason::Loss);
+            }
+        }
+        let lost = emu.stats().acoustic.dropped_loss as f64;
+        let (n, p) = (n as f64, 0.202016);
+        let bound = 3.2905 * (n * p * (1.0 - p)).sqrt() + 1.0;
+        assert!((lost - n * p).abs() <= bound, "{lost} of {n}, expected {p}");
+    }
+
+    /// What `configs/links/physical.toml` tells its reader to expect.
+    #[test]
+    fn physical_preset_is_as_its_comments_say() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/links/physical.toml");
+        let cfg = LinkConfig::from_toml_file(path).unwrap();
+        let m = PhysicalModel::new(&cfg.acoustic.physical, cfg.acoustic.bitrate);
+        close(m.snr_db(250.0), 61.7, 1e-3);
+        close(m.snr_db(10_000.0), 22.8, 1e-3);
+        assert!(m.per(10_000.0, 64) < 1e-12);
+        assert!(m.per(20_000.0, 64) > 0.5);
+    }
+
+    #[test]
+    fn simple_model_has_no_physical_part() {
+        let cfg = LinkConfig::default();
+        assert_eq!(channel(&cfg.acoustic).physical, None);
+    }
+}
