@@ -3,8 +3,10 @@
 //! Each iteration decides one batch of frames from the four senders of one formation
 //! at a realistic spread of distances. `decide` is the fate decision alone (range
 //! gate, two draws, delay, counters); `submit+due` adds the delivery queue.
-//! Run: `cargo bench -p hhma-links --bench emulator`; criterion prints the median
-//! time per batch and the throughput in frames/s (elements/s).
+//! Run: `cargo bench -p hhma-links --bench emulator`; criterion prints the time per
+//! batch of 4096 frames and the throughput in frames/s (elements/s) as a confidence
+//! interval around the mean; the median per batch is in
+//! `$CARGO_TARGET_DIR/criterion/emulator/<bench>/new/estimates.json` (`median`).
 
 use criterion::{black_box, criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use hhma_links::config::AcousticModel;

@@ -114,6 +114,7 @@ mod tests {
     use super::*;
     use crate::config::LinkConfig;
     use crate::emulator::{DropReason, Fate, Frame, FrameEmulator, Link};
+    use crate::testing::{assert_binomial, preset};
     use crate::VehicleId;
 
     /// A deliberately weak modem so the packet error rate changes over 1–1.5 km:
@@ -213,18 +214,13 @@ mod tests {
                 assert_eq!(reason, DropReason::Loss);
             }
         }
-        let lost = emu.stats().acoustic.dropped_loss as f64;
-        let (n, p) = (n as f64, 0.202016);
-        let bound = 3.2905 * (n * p * (1.0 - p)).sqrt() + 1.0;
-        assert!((lost - n * p).abs() <= bound, "{lost} of {n}, expected {p}");
+        assert_binomial(emu.stats().acoustic.dropped_loss, n, 0.202016);
     }
 
     /// What `configs/links/physical.toml` tells its reader to expect.
     #[test]
     fn physical_preset_is_as_its_comments_say() {
-        let path =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/links/physical.toml");
-        let cfg = LinkConfig::from_toml_file(path).unwrap();
+        let cfg = LinkConfig::from_toml_file(preset("physical.toml")).unwrap();
         let m = PhysicalModel::new(&cfg.acoustic.physical, cfg.acoustic.bitrate);
         close(m.snr_db(250.0), 61.7, 1e-3);
         close(m.snr_db(10_000.0), 22.8, 1e-3);

@@ -303,10 +303,7 @@ pub enum TomlConfigError {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn presets_dir() -> PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/links")
-    }
+    use crate::testing::preset;
 
     #[test]
     fn default_is_ideal_and_valid() {
@@ -327,7 +324,7 @@ mod tests {
 
     #[test]
     fn every_preset_loads_and_validates() {
-        let mut names: Vec<String> = std::fs::read_dir(presets_dir())
+        let mut names: Vec<String> = std::fs::read_dir(preset(""))
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .filter(|n| n.ends_with(".toml"))
@@ -346,17 +343,17 @@ mod tests {
             );
         }
         for name in &names {
-            LinkConfig::from_toml_file(presets_dir().join(name)).unwrap_or_else(|e| panic!("{e}"));
+            LinkConfig::from_toml_file(preset(name)).unwrap_or_else(|e| panic!("{e}"));
         }
-        let ideal = LinkConfig::from_toml_file(presets_dir().join("ideal.toml")).unwrap();
+        let ideal = LinkConfig::from_toml_file(preset("ideal.toml")).unwrap();
         assert_eq!(ideal, LinkConfig::default());
-        let paper = LinkConfig::from_toml_file(presets_dir().join("paper.toml")).unwrap();
+        let paper = LinkConfig::from_toml_file(preset("paper.toml")).unwrap();
         assert_eq!(
             paper,
             LinkConfig::default(),
             "the paper assumes perfect links"
         );
-        let physical = LinkConfig::from_toml_file(presets_dir().join("physical.toml")).unwrap();
+        let physical = LinkConfig::from_toml_file(preset("physical.toml")).unwrap();
         assert_eq!(physical.acoustic.model, AcousticModel::Physical);
     }
 

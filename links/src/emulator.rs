@@ -15,12 +15,12 @@ use crate::config::LinkConfig;
 use crate::rng::{self, Stream};
 use crate::{acoustic, rf, VehicleId};
 use rand::Rng;
-use serde::{Serialize, Serializer};
+use serde::{Deserialize, Serialize, Serializer};
 use std::cmp::{Ordering, Reverse};
 use std::collections::{BinaryHeap, HashMap};
 
 /// Which emulated channel a frame crosses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub enum Link {
     /// UUV ↔ USV.
     Acoustic,
@@ -71,7 +71,7 @@ impl Frame {
 }
 
 /// Why a frame was not delivered.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum DropReason {
     /// Sender and receiver farther apart than the link's range gate.
     Range,
@@ -83,7 +83,7 @@ pub enum DropReason {
 }
 
 /// A frame's fate, decided when it is submitted.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Fate {
     /// Arrives at sim time `at` (s).
     Delivered {
@@ -398,6 +398,7 @@ impl FrameEmulator {
 mod tests {
     use super::*;
     use crate::config::{AcousticConfig, RfConfig};
+    use crate::testing::assert_binomial;
 
     const UUV: VehicleId = VehicleId::Uuv { f: 0, i: 1 };
     const USV: VehicleId = VehicleId::Usv { f: 0 };
@@ -419,17 +420,6 @@ mod tests {
             acoustic: a,
             rf: RfConfig::default(),
         }
-    }
-
-    /// |k − np| within the two-sided 99.9 % normal bound (z = 3.29) of Binomial(n, p),
-    /// plus one frame of continuity slack.
-    fn assert_binomial(k: u64, n: u64, p: f64) {
-        let (n, k) = (n as f64, k as f64);
-        let bound = 3.2905 * (n * p * (1.0 - p)).sqrt() + 1.0;
-        assert!(
-            (k - n * p).abs() <= bound,
-            "{k} of {n} lost, p = {p}, bound ±{bound:.1}"
-        );
     }
 
     #[test]

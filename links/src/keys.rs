@@ -198,18 +198,11 @@ impl Key {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::vehicle;
     use proptest::prelude::*;
 
     fn run() -> Run {
         Run::new("r7").unwrap()
-    }
-
-    fn vehicle() -> impl Strategy<Value = VehicleId> {
-        prop_oneof![
-            Just(VehicleId::Uav),
-            any::<u8>().prop_map(|f| VehicleId::Usv { f }),
-            (any::<u8>(), 1..=u8::MAX).prop_map(|(f, i)| VehicleId::Uuv { f, i }),
-        ]
     }
 
     fn key() -> impl Strategy<Value = Key> {

@@ -102,6 +102,7 @@ pub fn decode(bytes: &[u8]) -> Result<Envelope, DecodeError> {
 mod tests {
     use super::*;
     use crate::msg::*;
+    use crate::testing::vehicle;
     use proptest::array::{uniform2, uniform3, uniform4, uniform5};
     use proptest::collection::vec;
     use proptest::option;
@@ -114,14 +115,6 @@ mod tests {
 
     fn f32s() -> impl Strategy<Value = f32> {
         -1e6..1e6f32
-    }
-
-    fn vehicle() -> impl Strategy<Value = VehicleId> {
-        prop_oneof![
-            Just(VehicleId::Uav),
-            any::<u8>().prop_map(|f| VehicleId::Usv { f }),
-            (any::<u8>(), 1..=u8::MAX).prop_map(|(f, i)| VehicleId::Uuv { f, i }),
-        ]
     }
 
     fn command() -> impl Strategy<Value = Command> {
