@@ -357,6 +357,20 @@ mod tests {
         assert_eq!(physical.acoustic.model, AcousticModel::Physical);
     }
 
+    /// A run records the config it used: writing it back out must read the same.
+    #[test]
+    fn configs_round_trip_through_toml() {
+        for name in ["ideal.toml", "lossy.toml", "harsh.toml", "physical.toml"] {
+            let cfg = LinkConfig::from_toml_file(preset(name)).unwrap();
+            let text = toml::to_string(&cfg).unwrap();
+            assert_eq!(
+                LinkConfig::from_toml_str(&text).unwrap(),
+                cfg,
+                "{name}:\n{text}"
+            );
+        }
+    }
+
     #[test]
     fn validation_errors_name_key_value_and_range() {
         let cases = [
