@@ -15,7 +15,6 @@ use crate::config::LinkConfig;
 use crate::rng::{self, Stream};
 use crate::{acoustic, rf, VehicleId};
 use rand::Rng;
-use serde::ser::SerializeStruct;
 use serde::{Deserialize, Serialize, Serializer};
 use std::cmp::{Ordering, Reverse};
 use std::collections::{BinaryHeap, HashMap};
@@ -170,39 +169,49 @@ impl DelayHistogram {
         let upper = HIST_MIN * HIST_GROWTH.powi(bin as i32);
         Some(upper.min(self.max))
     }
-
-    /// Largest delay seen (s), `None` before the first delivery.
-    pub fn max(&self) -> Option<f64> {
-        (self.count > 0).then_some(self.max)
-    }
 }
 
-impl Serialize for DelayHistogram {
-    /// The summary, not the bins: `{ mean, p99, max }`.
-    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        let mut st = s.serialize_struct("DelaySummary", 3)?;
-        st.serialize_field("mean", &self.mean())?;
-        st.serialize_field("p99", &self.p99())?;
-        st.serialize_field("max", &self.max())?;
-        st.end()
-    }
-}
-
-/// Counters of one link, as the episode summary reports them.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+/// Counters of one link, with the delay histogram. Serialises as its [`LinkReport`].
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct LinkStats {
+    pub sent: u64,
+    pub delivered: u64,
+    pub dropped_range: u64,
+    pub dropped_loss: u64,
+    pub dropped_collision: u64,
+    /// Delays of delivered frames (arrival − send time).
+    pub delay: DelayHistogram,
+}
+
+/// A detached snapshot of [`LinkStats`] for episode summaries: the counters plus
+/// mean and p99 evaluated once, without the 15 kB histogram.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LinkReport {
     /// Frames decided (every submitted frame, whatever its fate).
     pub sent: u64,
     pub delivered: u64,
     pub dropped_range: u64,
     pub dropped_loss: u64,
     pub dropped_collision: u64,
-    /// Delays of delivered frames (arrival − send time); serialises as
-    /// `{ mean, p99, max }` in seconds, each `null` before the first delivery.
-    pub delay: DelayHistogram,
+    /// Seconds; `null` when nothing was delivered.
+    pub mean_delay: Option<f64>,
+    pub p99_delay: Option<f64>,
 }
 
 impl LinkStats {
+    /// The summary numbers, with mean and p99 evaluated now.
+    pub fn report(&self) -> LinkReport {
+        LinkReport {
+            sent: self.sent,
+            delivered: self.delivered,
+            dropped_range: self.dropped_range,
+            dropped_loss: self.dropped_loss,
+            dropped_collision: self.dropped_collision,
+            mean_delay: self.delay.mean(),
+            p99_delay: self.delay.p99(),
+        }
+    }
+
     fn record(&mut self, fate: Fate, delay: f64) {
         self.sent += 1;
         match fate {
@@ -214,6 +223,12 @@ impl LinkStats {
             Fate::Dropped(DropReason::Loss) => self.dropped_loss += 1,
             Fate::Dropped(DropReason::Collision) => self.dropped_collision += 1,
         }
+    }
+}
+
+impl Serialize for LinkStats {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.report().serialize(s)
     }
 }
 
@@ -487,9 +502,9 @@ mod tests {
             }
             assert_eq!(emu.due(t).len(), 2);
         }
-        let s = &emu.stats().acoustic;
+        let r = emu.stats().acoustic.report();
         assert_eq!(
-            (s.delivered, s.delay.mean(), s.delay.p99()),
+            (r.delivered, r.mean_delay, r.p99_delay),
             (1000, Some(0.0), Some(0.0))
         );
     }
@@ -612,15 +627,10 @@ mod tests {
     fn stats_serialise_with_mean_and_p99() {
         let mut emu = FrameEmulator::new(&LinkConfig::default(), 0);
         emu.decide(&frame(Link::Rf, USV, 1.0, 1, 0.0));
-        let text = toml::to_string(emu.stats()).unwrap();
-        for line in [
-            "[rf]",
-            "sent = 1",
-            "[rf.delay]",
-            "p99 = 0.0",
-            "[acoustic.delay]",
-        ] {
-            assert!(text.contains(line), "{line:?} missing from\n{text}");
-        }
+        let json = toml::to_string(&emu.stats().rf.report()).unwrap();
+        assert!(
+            json.contains("p99_delay = 0.0") && json.contains("sent = 1"),
+            "{json}"
+        );
     }
 }
