@@ -1,0 +1,20 @@
+//! ONNX policy runtime, contracts and export ("Policies as files").
+//!
+//! A vehicle computer loads each of its policies from a file, validates it
+//! against the [`Role`]'s [contract](contract) before first use, and runs it
+//! in batches on ONNX Runtime or tract ([`Policy`]). The trainer writes such
+//! files with [`export_onnx`]; `hhma inspect` reports on one with [`inspect`].
+
+pub mod contract;
+mod error;
+pub mod export;
+pub mod inspect;
+pub mod model;
+pub mod runtime;
+
+pub use contract::Role;
+pub use error::PolicyError;
+pub use export::{export_onnx, Dense, MlpPolicy};
+pub use inspect::{inspect, CrossCheck, InspectReport};
+pub use model::{Dim, ModelInfo, TensorSig};
+pub use runtime::{active_backend, Backend, Policy};
