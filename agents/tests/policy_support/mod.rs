@@ -1,0 +1,73 @@
+//! Fixtures shared by the policy integration tests: exported random-weight
+//! models (never shipped) and float32 files for other processes.
+#![allow(dead_code)] // each test binary uses its own subset
+
+use std::path::{Path, PathBuf};
+
+use hhma_agents::policy::{export_onnx, MlpPolicy, Role};
+use prost::Message;
+use tract_onnx::pb::ModelProto;
+
+/// Hidden widths of the fixture policies: the trainer's default size.
+pub const HIDDEN: [usize; 2] = [64, 64];
+
+/// A random fixture policy for `role`, written to `dir/<role>.onnx`.
+pub fn exported(dir: &Path, role: Role, seed: u64) -> (MlpPolicy, PathBuf) {
+    let policy = MlpPolicy::random(role, &HIDDEN, seed);
+    let path = dir.join(format!("{role}.onnx"));
+    export_onnx(
+        &policy,
+        &path,
+        &[("hhma.fixture".into(), "random weights, tests only".into())],
+    )
+    .unwrap();
+    (policy, path)
+}
+
+/// Rewrites the model proto of `path` in place, to make a broken fixture.
+pub fn edit_model(path: &Path, edit: impl FnOnce(&mut ModelProto)) {
+    let mut model = ModelProto::decode(std::fs::read(path).unwrap().as_slice()).unwrap();
+    edit(&mut model);
+    std::fs::write(path, model.encode_to_vec()).unwrap();
+}
+
+/// Sets (or with `None` removes) one `metadata_props` entry.
+pub fn set_metadata(model: &mut ModelProto, key: &str, value: Option<&str>) {
+    model.metadata_props.retain(|e| e.key != key);
+    if let Some(value) = value {
+        model
+            .metadata_props
+            .push(tract_onnx::pb::StringStringEntryProto {
+                key: key.into(),
+                value: value.into(),
+            });
+    }
+}
+
+pub fn write_f32(path: &Path, values: &[f32]) {
+    std::fs::write(
+        path,
+        values
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect::<Vec<u8>>(),
+    )
+    .unwrap();
+}
+
+pub fn read_f32(path: &Path) -> Vec<f32> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect()
+}
+
+/// Largest absolute difference between two action batches.
+pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len(), "batches of different sizes");
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
+}
