@@ -1,0 +1,96 @@
+//! hhma-train: offline training of the policies the vehicles deploy as ONNX
+//! files (design.md, "Policies are files with a contract").
+//!
+//! Now: PPO ([`ppo`]) and the moving policy π^M ([`moving`], paper Sec. IV-A).
+//! Later: MPRL (IPPO with centralised critics) for estimating + planning.
+//!
+//! # Entry point for the CLI
+//! ```no_run
+//! use hhma_train::moving::{train, MovingTrainConfig, Preset};
+//! use hhma_train::{report::progress_bar, RunOptions};
+//! let mut cfg = MovingTrainConfig::preset(Preset::Default);
+//! cfg.total_steps = 200_000;
+//! let opts = RunOptions { out_dir: "runs/moving".into(), resume: None, command: "hhma train moving".into() };
+//! let report = train(&cfg, &opts, &mut progress_bar(cfg.total_steps)).unwrap();
+//! println!("reach {:.1} %", 100.0 * report.eval.success_rate);
+//! ```
+//! The run directory then holds `moving.onnx`, `card.json`, `card.md`,
+//! `curves.csv`, `curves.png` and `checkpoint.json` (pass the directory as
+//! `resume` to continue, e.g. with a larger `total_steps`).
+//!
+//! # Tensor backend: candle, measured
+//! The networks and their gradients are candle tensors (candle-core/nn 0.11)
+//! with autograd. The alternative, a hand-written MLP with its own backprop,
+//! was measured by `cargo run --release -p hhma-train --example backend_bench`
+//! (13→64→64→5 tanh MLP; medians of 2000 iterations, 2-core machine shared with
+//! three other builds, load average ≈ 7):
+//!
+//! | workload | candle | hand-written | hand speed-up |
+//! | --- | --- | --- | --- |
+//! | fwd + bwd + Adam, batch 64 | 441 µs | 684 µs | 0.64× |
+//! | forward, batch 16 (one rollout step) | 75 µs | 65 µs | 1.16× |
+//!
+//! Far from the 3× that would justify maintaining hand-derived gradients, so
+//! candle it is.
+//!
+//! # Determinism
+//! Every draw comes from a named [`hhma_links::rng`] stream; reductions are
+//! sequential in a fixed order; the same config and seed give the same ONNX
+//! bytes (tested), and a resumed run continues bit-identically (tested).
+
+pub mod moving;
+pub mod net;
+pub mod norm;
+pub mod ppo;
+pub mod report;
+
+use std::path::PathBuf;
+
+/// Where and how a run is recorded.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    /// Output directory (created if missing).
+    pub out_dir: PathBuf,
+    /// A previous run directory whose `checkpoint.json` to continue from.
+    pub resume: Option<PathBuf>,
+    /// The command line that started the run, verbatim, for the model card.
+    pub command: String,
+}
+
+/// Why a training run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// A bad or inconsistent configuration (message names the key).
+    #[error("invalid training config: {0}")]
+    Config(String),
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A JSON file (checkpoint, card) could not be encoded or decoded.
+    #[error("{path}: {source}")]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: serde_json::Error,
+    },
+    /// A tensor operation failed (a bug or an out-of-memory condition).
+    #[error("tensor backend: {0}")]
+    Tensor(#[from] candle_core::Error),
+    /// The ONNX export refused the policy.
+    #[error("ONNX export: {0}")]
+    Export(#[from] hhma_agents::policy::PolicyError),
+    /// The curves could not be drawn.
+    #[error("{path}: plotting failed: {message}")]
+    Plot {
+        /// The PNG file.
+        path: PathBuf,
+        /// The plotting backend's message.
+        message: String,
+    },
+}

@@ -1,0 +1,173 @@
+//! What a training run leaves behind besides the ONNX file: learning curves
+//! (CSV + PNG), the model card inputs (sha256, machine load), JSON helpers and
+//! the progress bar.
+
+use crate::ppo::IterStats;
+use crate::TrainError;
+use plotters::prelude::*;
+use serde::{de::DeserializeOwned, Serialize};
+use sha2::{Digest, Sha256};
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// Font for the plots, shipped in the repository (plotters' ab_glyph backend
+/// has no system font lookup).
+static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
+    move |source| TrainError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Writes `value` as pretty JSON.
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), TrainError> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| TrainError::Json {
+        path: path.to_path_buf(),
+        source: e,
+    })?;
+    std::fs::write(path, text).map_err(io(path))
+}
+
+/// Reads JSON written by [`write_json`].
+pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, TrainError> {
+    let text = std::fs::read_to_string(path).map_err(io(path))?;
+    serde_json::from_str(&text).map_err(|e| TrainError::Json {
+        path: path.to_path_buf(),
+        source: e,
+    })
+}
+
+/// Writes `text` to `path`.
+pub fn write_text(path: &Path, text: &str) -> Result<(), TrainError> {
+    std::fs::write(path, text).map_err(io(path))
+}
+
+/// Lower-case hex sha256 of a file, for the model card.
+pub fn sha256_file(path: &Path) -> Result<String, TrainError> {
+    let bytes = std::fs::read(path).map_err(io(path))?;
+    Ok(Sha256::digest(&bytes)
+        .iter()
+        .fold(String::new(), |mut s, b| {
+            let _ = write!(s, "{b:02x}");
+            s
+        }))
+}
+
+/// `/proc/loadavg` (1, 5, 15 min), so a card says how busy the machine was;
+/// "unknown" where the file does not exist.
+pub fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "unknown".into())
+}
+
+const CSV_HEADER: &str = "iteration,steps,episodes,mean_return,success_rate,mean_len,policy_loss,value_loss,entropy,approx_kl,rollout_secs,update_secs";
+
+/// `curves.csv`: one row per iteration; empty cells where no episode ended.
+pub fn curves_csv(history: &[IterStats]) -> String {
+    let opt = |v: Option<f64>| v.map(|v| format!("{v:.6}")).unwrap_or_default();
+    let mut s = format!("{CSV_HEADER}\n");
+    for h in history {
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4}",
+            h.iteration,
+            h.steps,
+            h.episodes,
+            opt(h.mean_return),
+            opt(h.success_rate),
+            opt(h.mean_len),
+            h.policy_loss,
+            h.value_loss,
+            h.entropy,
+            h.approx_kl,
+            h.rollout_secs,
+            h.update_secs
+        );
+    }
+    s
+}
+
+/// `curves.png`: episode return (top) and reach rate (bottom) of the training
+/// rollouts against environment steps.
+pub fn plot_curves(path: &Path, title: &str, history: &[IterStats]) -> Result<(), TrainError> {
+    let plot_err = |e: String| TrainError::Plot {
+        path: path.to_path_buf(),
+        message: e,
+    };
+    // Registering twice (a second run in one process) is harmless.
+    let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    let root = BitMapBackend::new(path, (900, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_err(e.to_string()))?;
+    let root = root
+        .titled(title, ("sans-serif", 22))
+        .map_err(|e| plot_err(e.to_string()))?;
+    let panels = root.split_evenly((2, 1));
+    let max_steps = history.last().map_or(1, |h| h.steps.max(1)) as f64;
+    let series: [(&str, fn(&IterStats) -> Option<f64>); 2] = [
+        ("episode return", |h| h.mean_return),
+        ("reach rate", |h| h.success_rate),
+    ];
+    for (panel, (label, get)) in panels.iter().zip(series) {
+        let pts: Vec<(f64, f64)> = history
+            .iter()
+            .filter_map(|h| get(h).map(|v| (h.steps as f64, v)))
+            .collect();
+        let (lo, hi) = pts
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(p.1), hi.max(p.1))
+            });
+        let (lo, hi) = if lo.is_finite() && hi > lo {
+            (lo, hi)
+        } else {
+            (0.0, 1.0)
+        };
+        let pad = 0.05 * (hi - lo);
+        let mut chart = ChartBuilder::on(panel)
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..max_steps, (lo - pad)..(hi + pad))
+            .map_err(|e| plot_err(e.to_string()))?;
+        chart
+            .configure_mesh()
+            .x_desc("environment steps")
+            .y_desc(label)
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(|e| plot_err(e.to_string()))?;
+        chart
+            .draw_series(LineSeries::new(pts, &BLUE))
+            .map_err(|e| plot_err(e.to_string()))?;
+    }
+    root.present().map_err(|e| plot_err(e.to_string()))
+}
+
+/// A progress callback drawing an indicatif bar over `total_steps`, with the
+/// latest rollout return and reach rate in its message.
+pub fn progress_bar(total_steps: u64) -> impl FnMut(&IterStats) {
+    let bar = indicatif::ProgressBar::new(total_steps);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{wide_bar}] {human_pos}/{human_len} steps  eta {eta}  {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    move |s: &IterStats| {
+        bar.set_position(s.steps.min(total_steps));
+        let f = |v: Option<f64>, scale: f64| {
+            v.map_or("–".to_string(), |v| format!("{:.1}", v * scale))
+        };
+        bar.set_message(format!(
+            "return {}  reach {} %",
+            f(s.mean_return, 1.0),
+            f(s.success_rate, 100.0)
+        ));
+        if s.steps >= total_steps {
+            bar.finish();
+        }
+    }
+}
