@@ -10,7 +10,7 @@ use std::path::Path;
 use std::process::Command;
 
 use hhma_agents::policy::{Backend, Policy, Role};
-use policy_support::{exported, max_abs_diff, read_f32, write_f32};
+use policy_support::{exported, max_rel_diff, read_f32, write_f32};
 
 const ROWS: usize = 1000;
 const WORKER_BACKEND: &str = "HHMA_POLICY_TEST_BACKEND";
@@ -49,9 +49,9 @@ fn backends_agree_with_each_other_and_the_reference_on_1000_observations() {
             |backend: Backend| read_f32(&dir.path().join(format!("{role}.{backend}.act")));
         let (ort, tract) = (actions(Backend::OnnxRuntime), actions(Backend::Tract));
         let (ort_tract, ort_ref, tract_ref) = (
-            max_abs_diff(&ort, &tract),
-            max_abs_diff(&ort, &reference),
-            max_abs_diff(&tract, &reference),
+            max_rel_diff(role, &ort, &tract),
+            max_rel_diff(role, &ort, &reference),
+            max_rel_diff(role, &tract, &reference),
         );
         println!("{role}: max |ort - tract| = {ort_tract:e}, |ort - ref| = {ort_ref:e}, |tract - ref| = {tract_ref:e}");
         assert!(

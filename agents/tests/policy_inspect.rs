@@ -23,7 +23,10 @@ fn inspect_reports_contract_parameters_and_backend_agreement() {
         );
         assert_eq!(report.rows_out_of_bounds, 0);
         match &report.cross_check {
-            CrossCheck::Compared { max_abs_diff, .. } => assert!(*max_abs_diff <= 1e-5, "{report}"),
+            CrossCheck::Compared { max_abs_diff, .. } => assert!(
+                *max_abs_diff <= 1e-5 * 200.0,
+                "1e-5 of the 200 m action scale: {report}"
+            ),
             CrossCheck::Unavailable(why) => assert_eq!(report.backend, Backend::Tract, "{why}"),
         }
         let text = report.to_string();

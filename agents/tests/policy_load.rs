@@ -5,7 +5,7 @@ mod policy_support;
 
 use hhma_agents::policy::contract::{META_CONTRACT, META_OBS_LAYOUT, META_ROLE};
 use hhma_agents::policy::{active_backend, Backend, Policy, PolicyError, Role};
-use policy_support::{edit_model, exported, max_abs_diff, set_metadata};
+use policy_support::{edit_model, exported, max_rel_diff, set_metadata};
 use tract_onnx::pb::{
     tensor_proto::DataType, tensor_shape_proto::dimension::Value as DimValue, type_proto,
     ValueInfoProto,
@@ -47,7 +47,7 @@ fn every_role_loads_and_runs_batches_like_the_reference() {
             let obs = reference.sample_observations(rows, 3);
             let actions = policy.run(&obs, rows).unwrap();
             assert_eq!(actions.len(), rows * role.act_dim());
-            assert!(max_abs_diff(&actions, &reference.forward(&obs)) <= 1e-5 * 200.0);
+            assert!(max_rel_diff(role, &actions, &reference.forward(&obs)) <= 1e-5);
             for row in actions.chunks_exact(role.act_dim()) {
                 role.check_action(row).unwrap();
             }

@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use std::process::Command;
 
 use hhma_agents::policy::{Backend, Policy, Role};
-use policy_support::{exported, max_abs_diff, read_f32, write_f32};
+use policy_support::{exported, max_rel_diff, read_f32, write_f32};
 
 fn repo_root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -75,8 +75,8 @@ fn python_onnxruntime_and_checker_agree_with_our_export_and_runtime() {
             .run(&obs, rows)
             .unwrap();
         let (vs_ours, vs_ref) = (
-            max_abs_diff(&python_actions, &ours),
-            max_abs_diff(&python_actions, &reference.forward(&obs)),
+            max_rel_diff(role, &python_actions, &ours),
+            max_rel_diff(role, &python_actions, &reference.forward(&obs)),
         );
         assert!(
             vs_ours <= 1e-5,

@@ -63,11 +63,21 @@ pub fn read_f32(path: &Path) -> Vec<f32> {
         .collect()
 }
 
-/// Largest absolute difference between two action batches.
-pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+/// Largest difference between two action batches as a fraction of each
+/// component's action range: the squashed output is `low + (tanh + 1)·range/2`,
+/// so a float32 tanh difference is scaled by up to 100 m, and "within 1e-5"
+/// means within 1e-5 of full scale.
+pub fn max_rel_diff(role: Role, a: &[f32], b: &[f32]) -> f32 {
     assert_eq!(a.len(), b.len(), "batches of different sizes");
+    let ranges: Vec<f32> = role
+        .action_low()
+        .iter()
+        .zip(role.action_high())
+        .map(|(l, h)| h - l)
+        .collect();
     a.iter()
         .zip(b)
-        .map(|(x, y)| (x - y).abs())
+        .zip(ranges.iter().cycle())
+        .map(|((x, y), range)| (x - y).abs() / range)
         .fold(0.0, f32::max)
 }
