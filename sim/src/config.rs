@@ -1,0 +1,363 @@
+//! Scenario configuration: TOML, unknown keys rejected, every range validated.
+//!
+//! One `seed` drives every random stream of an episode (design principle 4); the
+//! evaluation derives episode `i`'s seed as `seed + i`.
+
+use crate::sonar::SonarConfig;
+use crate::uav::UavConfig;
+use crate::usv::UsvConfig;
+use crate::uuv::UuvLimits;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// How the UUVs move.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Motion {
+    /// Through the 5-DOF kinematics and its bounds; success needs a sonar detection
+    /// within `success_distance` (paper Sec. V-A).
+    #[default]
+    Kinematic,
+    /// Point masses at `ideal_speed`, success on distance alone: how the paper ran
+    /// its rule-based baselines (Sec. V-C, "relaxed" success condition).
+    Ideal,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MissionConfig {
+    /// Tick length (s). Paper: 1.
+    pub dt: f64,
+    /// Episode time limit (s).
+    pub max_time: f64,
+    /// A UUV this close to the target (with a detection, in kinematic mode) ends the
+    /// search successfully (m). Paper: 10.
+    pub success_distance: f64,
+    pub motion: Motion,
+    /// Point-mass speed in ideal mode (m/s). Paper: 2.
+    pub ideal_speed: f64,
+}
+
+impl Default for MissionConfig {
+    fn default() -> Self {
+        MissionConfig { dt: 1.0, max_time: 4000.0, success_distance: 10.0, motion: Motion::Kinematic, ideal_speed: 2.0 }
+    }
+}
+
+/// Where things may be. The UUV box is per formation, offset by the formation's origin.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RegionConfig {
+    /// UUV box size [x, y, depth] (m): x, y ∈ [0, size], z ∈ [−depth, 0] around the origin.
+    pub uuv_box: [f64; 3],
+    /// Target region corners (m), earth frame.
+    pub target_min: [f64; 3],
+    pub target_max: [f64; 3],
+}
+
+impl Default for RegionConfig {
+    fn default() -> Self {
+        RegionConfig { uuv_box: [200.0, 200.0, 200.0], target_min: [50.0, 50.0, -150.0], target_max: [150.0, 150.0, -50.0] }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct TargetConfig {
+    /// Horizontal drift speed (m/s); 0 = static (the paper's case).
+    pub drift_speed: f64,
+}
+
+/// One basic formation: a USV and three UUVs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FormationConfig {
+    /// Offset [x, y] of this formation's UUV box (m).
+    pub origin: [f64; 2],
+}
+
+/// The sweep area of the rule-based baselines.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SweepArea {
+    /// The target region's horizontal extent, clipped to the formation's box.
+    TargetRegion,
+    /// The formation's whole UUV box.
+    Box,
+}
+
+/// Geometry of the paper's rule-based searches (Sec. V-C, Table I).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BaselineConfig {
+    /// Track spacing S and layer step of the plain variants (m). Paper: 20.
+    pub spacing: f64,
+    /// Track spacing and layer step of the dense variants (m). Paper: 10√2.
+    pub dense_spacing: f64,
+    /// Start heights z of UUV 1, 2, 3 (m). Paper: −20 / −80 / −160.
+    pub start_heights: [f64; 3],
+    /// Start [x, y] of the parallel sweeps, relative to the formation origin. Paper: [0, 0].
+    pub parallel_start: [f64; 2],
+    /// Start [x, y] of the expanding squares, relative to the formation origin. Paper: [100, 100].
+    pub square_start: [f64; 2],
+    pub area: SweepArea,
+}
+
+impl Default for BaselineConfig {
+    fn default() -> Self {
+        BaselineConfig {
+            spacing: 20.0,
+            dense_spacing: 10.0 * std::f64::consts::SQRT_2,
+            start_heights: [-20.0, -80.0, -160.0],
+            parallel_start: [0.0, 0.0],
+            square_start: [100.0, 100.0],
+            area: SweepArea::TargetRegion,
+        }
+    }
+}
+
+/// A whole scenario.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    pub seed: u64,
+    pub mission: MissionConfig,
+    pub region: RegionConfig,
+    pub uuv: UuvLimits,
+    pub sonar: SonarConfig,
+    pub usv: UsvConfig,
+    pub uav: UavConfig,
+    pub target: TargetConfig,
+    pub baselines: BaselineConfig,
+    pub formations: Vec<FormationConfig>,
+    /// The emulated acoustic and RF channels (default: ideal, as the paper assumes).
+    pub links: hhma_links::LinkConfig,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Scenario {
+            seed: 1,
+            mission: MissionConfig::default(),
+            region: RegionConfig::default(),
+            uuv: UuvLimits::default(),
+            sonar: SonarConfig::default(),
+            usv: UsvConfig::default(),
+            uav: UavConfig::default(),
+            target: TargetConfig::default(),
+            baselines: BaselineConfig::default(),
+            formations: vec![FormationConfig { origin: [0.0, 0.0] }],
+            links: hhma_links::LinkConfig::default(),
+        }
+    }
+}
+
+/// A scenario that cannot be used, with the file, key and what is allowed.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{file}: cannot read: {source}")]
+    Read { file: PathBuf, source: std::io::Error },
+    #[error("{file}:{line}: {message}")]
+    Parse { file: PathBuf, line: usize, message: String },
+    #[error("{file}: `{key}` = {value}: {allowed}")]
+    Invalid { file: PathBuf, key: String, value: String, allowed: String },
+    #[error("{file}: `{key}`: {message}")]
+    Override { file: PathBuf, key: String, message: String },
+}
+
+/// A range violation before the file name is known.
+struct Bad {
+    key: String,
+    value: String,
+    allowed: String,
+}
+
+fn check(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), Bad> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(Bad { key: key.into(), value: v.to_string(), allowed: format!("must be a number in [{lo}, {hi}]") })
+    }
+}
+
+fn check_pos(key: &str, v: f64, hi: f64) -> Result<(), Bad> {
+    if v.is_finite() && v > 0.0 && v <= hi {
+        Ok(())
+    } else {
+        Err(Bad { key: key.into(), value: v.to_string(), allowed: format!("must be a number in (0, {hi}]") })
+    }
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { file: path.into(), source })?;
+        Self::from_toml(&text, path)
+    }
+
+    /// Parses and validates TOML text; `file` names it in errors.
+    pub fn from_toml(text: &str, file: &Path) -> Result<Self, ConfigError> {
+        let value: toml::Table = toml::from_str(text).map_err(|e| parse_error(text, file, &e))?;
+        Self::from_table(value, text, file)
+    }
+
+    fn from_table(table: toml::Table, text: &str, file: &Path) -> Result<Self, ConfigError> {
+        let sc: Scenario = Scenario::deserialize(toml::Value::Table(table)).map_err(|e| {
+            // Re-parse from text to get a line number for the message.
+            match toml::from_str::<Scenario>(text) {
+                Err(e2) => parse_error(text, file, &e2),
+                Ok(_) => ConfigError::Parse { file: file.into(), line: 0, message: one_line(e.message()) },
+            }
+        })?;
+        sc.validate().map_err(|b| ConfigError::Invalid { file: file.into(), key: b.key, value: b.value, allowed: b.allowed })?;
+        Ok(sc)
+    }
+
+    /// This scenario with the numeric key `dotted` (e.g. `mission.max_time`) set to
+    /// `value`, validated again. Used by parameter sweeps.
+    pub fn with_number(&self, dotted: &str, value: f64, file: &Path) -> Result<Self, ConfigError> {
+        let err = |message: String| ConfigError::Override { file: file.into(), key: dotted.into(), message };
+        let mut root = toml::Value::try_from(self).map_err(|e| err(e.to_string()))?;
+        let mut slot = &mut root;
+        for part in dotted.split('.') {
+            slot = match slot {
+                toml::Value::Table(t) => t.get_mut(part).ok_or_else(|| err("no such key in the scenario".into()))?,
+                toml::Value::Array(a) => {
+                    let i: usize = part.parse().map_err(|_| err(format!("`{part}` is not an index")))?;
+                    a.get_mut(i).ok_or_else(|| err(format!("index {i} is out of range")))?
+                }
+                _ => return Err(err("no such key in the scenario".into())),
+            };
+        }
+        match slot {
+            toml::Value::Float(f) => *f = value,
+            toml::Value::Integer(i) if value.fract() == 0.0 => *i = value as i64,
+            toml::Value::Integer(_) => return Err(err(format!("takes whole numbers, not {value}"))),
+            _ => return Err(err("is not a numeric key".into())),
+        }
+        let table = match root {
+            toml::Value::Table(t) => t,
+            _ => unreachable!("a scenario serialises to a table"),
+        };
+        let text = toml::to_string(&table).unwrap_or_default();
+        Self::from_table(table, &text, file)
+    }
+
+    fn validate(&self) -> Result<(), Bad> {
+        use std::f64::consts::PI;
+        let m = &self.mission;
+        check_pos("mission.dt", m.dt, 10.0)?;
+        check_pos("mission.max_time", m.max_time, 1e6)?;
+        check_pos("mission.success_distance", m.success_distance, 1000.0)?;
+        check_pos("mission.ideal_speed", m.ideal_speed, 100.0)?;
+        for k in 0..3 {
+            check_pos(&format!("region.uuv_box[{k}]"), self.region.uuv_box[k], 1e5)?;
+            check(&format!("region.target_min[{k}]"), self.region.target_min[k], -1e5, 1e5)?;
+            check(
+                &format!("region.target_max[{k}]"),
+                self.region.target_max[k],
+                self.region.target_min[k],
+                1e5,
+            )?;
+        }
+        check("region.target_max[2]", self.region.target_max[2], -1e5, 0.0)?;
+        for k in 0..5 {
+            check_pos(&format!("uuv.v_bound[{k}]"), self.uuv.v_bound[k], 100.0)?;
+            check_pos(&format!("uuv.a_bound[{k}]"), self.uuv.a_bound[k], 100.0)?;
+        }
+        check_pos("uuv.pitch_limit", self.uuv.pitch_limit, PI / 2.0 - 0.01)?;
+        check("uuv.substeps", self.uuv.substeps as f64, 1.0, 100.0)?;
+        check_pos("sonar.range", self.sonar.range, 10_000.0)?;
+        check_pos("sonar.half_azimuth", self.sonar.half_azimuth, PI)?;
+        check_pos("sonar.half_elevation", self.sonar.half_elevation, PI / 2.0)?;
+        check("sonar.offset", self.sonar.offset, -10.0, 10.0)?;
+        check("sonar.noise_scale", self.sonar.noise_scale, 0.0, 10.0)?;
+        check_pos("usv.max_speed", self.usv.max_speed, 100.0)?;
+        check_pos("usv.max_accel", self.usv.max_accel, 100.0)?;
+        check_pos("usv.max_yaw_rate", self.usv.max_yaw_rate, 10.0)?;
+        check_pos("usv.d_max", self.usv.d_max, 1e5)?;
+        check_pos("uav.altitude", self.uav.altitude, 1e4)?;
+        check_pos("uav.speed", self.uav.speed, 200.0)?;
+        check_pos("uav.spacing", self.uav.spacing, 1e5)?;
+        check_pos("uav.extent", self.uav.extent, 1e5)?;
+        check("target.drift_speed", self.target.drift_speed, 0.0, 10.0)?;
+        check_pos("baselines.spacing", self.baselines.spacing, 1000.0)?;
+        check_pos("baselines.dense_spacing", self.baselines.dense_spacing, 1000.0)?;
+        for k in 0..3 {
+            check(&format!("baselines.start_heights[{k}]"), self.baselines.start_heights[k], -self.region.uuv_box[2], 0.0)?;
+        }
+        self.links.validate().map_err(|e| Bad {
+            key: e.key,
+            value: e.value.to_string(),
+            allowed: format!("must be in {}", e.allowed),
+        })?;
+        if self.formations.is_empty() || self.formations.len() > 16 {
+            return Err(Bad {
+                key: "formations".into(),
+                value: self.formations.len().to_string(),
+                allowed: "must list 1 to 16 formations".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Lower and upper corners of formation `f`'s UUV box.
+    pub fn uuv_box(&self, f: usize) -> (crate::geom::Vec3, crate::geom::Vec3) {
+        let o = self.formations[f].origin;
+        let b = self.region.uuv_box;
+        (crate::geom::Vec3::new(o[0], o[1], -b[2]), crate::geom::Vec3::new(o[0] + b[0], o[1] + b[1], 0.0))
+    }
+
+    /// Lower and upper corners of the target region.
+    pub fn target_box(&self) -> (crate::geom::Vec3, crate::geom::Vec3) {
+        (self.region.target_min.into(), self.region.target_max.into())
+    }
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+fn parse_error(text: &str, file: &Path, e: &toml::de::Error) -> ConfigError {
+    let line = e.span().map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1).unwrap_or(0);
+    ConfigError::Parse { file: file.into(), line, message: one_line(e.message()) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Scenario, ConfigError> {
+        Scenario::from_toml(text, Path::new("x.toml"))
+    }
+
+    #[test]
+    fn empty_file_is_the_default_scenario() {
+        assert_eq!(parse("").unwrap(), Scenario::default());
+    }
+
+    #[test]
+    fn unknown_key_names_the_file_line_and_key() {
+        let e = parse("seed = 3\n[mission]\ndt = 1.0\nbogus = 2\n").unwrap_err().to_string();
+        assert!(e.starts_with("x.toml:4:"), "{e}");
+        assert!(e.contains("bogus"), "{e}");
+        assert!(!e.contains('\n'));
+    }
+
+    #[test]
+    fn out_of_range_value_names_key_value_and_range() {
+        let e = parse("[sonar]\nrange = -5.0\n").unwrap_err().to_string();
+        assert_eq!(e, "x.toml: `sonar.range` = -5: must be a number in (0, 10000]");
+    }
+
+    #[test]
+    fn with_number_sets_nested_keys_and_rejects_bad_ones() {
+        let sc = Scenario::default();
+        let f = Path::new("x.toml");
+        assert_eq!(sc.with_number("mission.max_time", 100.0, f).unwrap().mission.max_time, 100.0);
+        assert_eq!(sc.with_number("formations.0.origin.1", 7.0, f).unwrap().formations[0].origin[1], 7.0);
+        assert!(sc.with_number("mission.nope", 1.0, f).unwrap_err().to_string().contains("no such key"));
+        assert!(sc.with_number("mission.motion", 1.0, f).unwrap_err().to_string().contains("not a numeric"));
+        assert!(sc.with_number("sonar.range", -1.0, f).unwrap_err().to_string().contains("sonar.range"));
+    }
+}
