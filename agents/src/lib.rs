@@ -1,2 +1,12 @@
-//! hhma-agents: vehicle computers, planners and the in-process mission loop.
+//! hhma-agents: the vehicle computers (UUV, USV, UAV) as sans-IO state machines,
+//! their planners and motion controllers, and the in-process mission loop that runs
+//! them against the simulated world.
+
+pub mod control;
+pub mod mission;
+pub mod outbox;
+pub mod planner;
+pub mod uav;
+pub mod usv;
+pub mod uuv;
 pub mod policy;

@@ -1,0 +1,155 @@
+//! Planners: what the USV computer runs to turn its UUVs' reports into MTPs.
+//!
+//! Rule-based sweeps (the paper's Sec. V-C baselines), the `oracle` that knows the
+//! target (the lower bound every method is compared to), and — with the ONNX
+//! policies — the `rl` planner (π^E then π^P).
+
+mod oracle;
+mod sweep;
+
+pub use oracle::Oracle;
+pub use sweep::{parallel_path, square_path, Sweep};
+
+use hhma_links::msg::UuvReport;
+use hhma_sim::config::Scenario;
+use hhma_sim::geom::Vec3;
+use hhma_sim::world::{Starts, UUVS_PER_FORMATION};
+use std::fmt;
+use std::str::FromStr;
+
+/// One UUV as the USV knows it: its last report and how old that is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UuvView {
+    pub report: UuvReport,
+    /// Ticks since the report was sensed.
+    pub age: u64,
+}
+
+impl UuvView {
+    pub fn position(&self) -> Vec3 {
+        let p = self.report.pose;
+        Vec3::new(p[0] as f64, p[1] as f64, p[2] as f64)
+    }
+}
+
+/// What a planner sees at one tick.
+#[derive(Clone, Debug)]
+pub struct PlanInput<'a> {
+    pub tick: u64,
+    pub uuvs: &'a [Option<UuvView>; UUVS_PER_FORMATION],
+    /// The true target: only set for the oracle.
+    pub oracle_target: Option<Vec3>,
+}
+
+/// A planner's decision: the waypoints to send each UUV (empty: send nothing new)
+/// and the current target estimate [x, y, z, r], when the planner has one.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Plan {
+    pub waypoints: [Vec<[f32; 3]>; UUVS_PER_FORMATION],
+    pub estimate: Option<[f64; 4]>,
+}
+
+/// A formation's planner (runs on the USV).
+pub trait Planner: Send {
+    fn plan(&mut self, input: &PlanInput) -> Plan;
+}
+
+/// The planners by name, as the CLI and configs spell them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum PlannerKind {
+    Parallel,
+    DenseParallel,
+    ExtendedSquare,
+    DenseExtendedSquare,
+    Oracle,
+}
+
+impl PlannerKind {
+    /// Every planner, in the order of the paper's Table II (then the oracle).
+    pub const ALL: [PlannerKind; 5] = [
+        PlannerKind::Parallel,
+        PlannerKind::DenseParallel,
+        PlannerKind::ExtendedSquare,
+        PlannerKind::DenseExtendedSquare,
+        PlannerKind::Oracle,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            PlannerKind::Parallel => "parallel",
+            PlannerKind::DenseParallel => "dense-parallel",
+            PlannerKind::ExtendedSquare => "extended-square",
+            PlannerKind::DenseExtendedSquare => "dense-extended-square",
+            PlannerKind::Oracle => "oracle",
+        }
+    }
+
+    /// Whether the world must hand the true target to the USV.
+    pub fn needs_oracle(self) -> bool {
+        self == PlannerKind::Oracle
+    }
+
+    /// The start the method prescribes (the sweeps' fixed starts), or random.
+    pub fn starts(self, sc: &Scenario) -> Starts {
+        let b = &sc.baselines;
+        let xy = match self {
+            PlannerKind::Parallel | PlannerKind::DenseParallel => b.parallel_start,
+            PlannerKind::ExtendedSquare | PlannerKind::DenseExtendedSquare => b.square_start,
+            PlannerKind::Oracle => return Starts::Random,
+        };
+        let per_formation = sc
+            .formations
+            .iter()
+            .map(|f| {
+                std::array::from_fn(|i| {
+                    (Vec3::new(f.origin[0] + xy[0], f.origin[1] + xy[1], b.start_heights[i]), std::f64::consts::FRAC_PI_2)
+                })
+            })
+            .collect();
+        Starts::Fixed(per_formation)
+    }
+
+    /// A planner instance for formation `f`.
+    pub fn build(self, sc: &Scenario, f: usize) -> Box<dyn Planner> {
+        let b = &sc.baselines;
+        match self {
+            PlannerKind::Parallel => Box::new(Sweep::new(sc, f, parallel_path, b.spacing)),
+            PlannerKind::DenseParallel => Box::new(Sweep::new(sc, f, parallel_path, b.dense_spacing)),
+            PlannerKind::ExtendedSquare => Box::new(Sweep::new(sc, f, square_path, b.spacing)),
+            PlannerKind::DenseExtendedSquare => Box::new(Sweep::new(sc, f, square_path, b.dense_spacing)),
+            PlannerKind::Oracle => Box::new(Oracle),
+        }
+    }
+}
+
+impl fmt::Display for PlannerKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A planner name that does not exist.
+#[derive(Debug, thiserror::Error)]
+#[error("unknown planner '{0}' (expected one of: all, parallel, dense-parallel, extended-square, dense-extended-square, oracle)")]
+pub struct UnknownPlanner(pub String);
+
+impl FromStr for PlannerKind {
+    type Err = UnknownPlanner;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        PlannerKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| UnknownPlanner(s.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_unknown_names_are_rejected() {
+        for k in PlannerKind::ALL {
+            assert_eq!(k.name().parse::<PlannerKind>().unwrap(), k);
+        }
+        let e = "spiral".parse::<PlannerKind>().unwrap_err().to_string();
+        assert!(e.contains("'spiral'") && e.contains("dense-parallel"), "{e}");
+    }
+}

@@ -1,0 +1,147 @@
+//! The USV computer: collects its UUVs' reports, runs the formation's planner,
+//! sends MTPs, keeps every UUV in acoustic range (Eq. 7), and summarises the
+//! formation for the UAV.
+//!
+//! Under degraded links it plans on the last report it received from each UUV
+//! (the planner sees the report's age); a UUV it has never heard from gets no MTP.
+
+use crate::outbox::{to_f32, Outbox, Outgoing};
+use crate::planner::{PlanInput, Planner, UuvView};
+use hhma_links::msg::{Command, FormationSummary, LinkMsg, MtpCommand, OverrideAction, UsvSensors};
+use hhma_links::VehicleId;
+use hhma_sim::config::Scenario;
+use hhma_sim::geom::Vec3;
+use hhma_sim::usv::{formation_point, Vec2};
+use hhma_sim::world::UUVS_PER_FORMATION;
+
+/// The USV's speed towards its Eq. 7 point, per metre of offset (1/s).
+const STATION_GAIN: f64 = 0.5;
+/// MTPs that did not change are sent again every this many ticks, so a UUV that
+/// lost one still gets it.
+const RESEND_EVERY: u64 = 5;
+
+/// The USV's onboard computer (sans-IO).
+pub struct UsvComputer {
+    f: u8,
+    d_max: f64,
+    planner: Box<dyn Planner>,
+    views: [Option<UuvView>; UUVS_PER_FORMATION],
+    last_sent: [(Vec<[f32; 3]>, u64); UUVS_PER_FORMATION],
+    seq: [u32; UUVS_PER_FORMATION],
+    estimate: [f64; 4],
+    estimate_override: Option<[f32; 4]>,
+    mtp_override: [Option<[f32; 3]>; UUVS_PER_FORMATION],
+}
+
+impl UsvComputer {
+    pub fn new(f: u8, sc: &Scenario, planner: Box<dyn Planner>) -> Self {
+        let (tlo, thi) = sc.target_box();
+        let c = (tlo + thi) / 2.0;
+        UsvComputer {
+            f,
+            d_max: sc.usv.d_max,
+            planner,
+            views: [None; UUVS_PER_FORMATION],
+            last_sent: std::array::from_fn(|_| (Vec::new(), 0)),
+            seq: [0; UUVS_PER_FORMATION],
+            estimate: [c.x, c.y, c.z, (thi - tlo).norm() / 2.0],
+            estimate_override: None,
+            mtp_override: [None; UUVS_PER_FORMATION],
+        }
+    }
+
+    /// The current target estimate [x, y, z, r].
+    pub fn estimate(&self) -> [f64; 4] {
+        self.estimate
+    }
+
+    fn uuv_index(&self, id: VehicleId) -> Option<usize> {
+        match id {
+            VehicleId::Uuv { f, i } if f == self.f && (1..=UUVS_PER_FORMATION as u8).contains(&i) => Some(i as usize - 1),
+            _ => None,
+        }
+    }
+
+    /// One tick. `inbox` holds (sender, message) pairs delivered this tick.
+    pub fn step(&mut self, tick: u64, s: &UsvSensors, inbox: &[(VehicleId, LinkMsg)]) -> Outbox {
+        let mut detections = Vec::new();
+        for (from, msg) in inbox {
+            match msg {
+                LinkMsg::Report(r) => {
+                    if let Some(i) = self.uuv_index(*from) {
+                        if self.views[i].is_none_or(|v| v.report.tick <= r.tick) {
+                            self.views[i] = Some(UuvView { report: *r, age: 0 });
+                        }
+                        if r.kappa[0] > 0.5 {
+                            detections.push([r.kappa[1], r.kappa[2], r.kappa[3]]);
+                        }
+                    }
+                }
+                LinkMsg::Override(o) if o.formation == self.f => self.apply_override(o.action),
+                _ => {}
+            }
+        }
+        for v in self.views.iter_mut().flatten() {
+            v.age = tick.saturating_sub(v.report.tick);
+        }
+        let input = PlanInput { tick, uuvs: &self.views, oracle_target: s.oracle_target.map(Vec3::from) };
+        let mut plan = self.planner.plan(&input);
+        if let Some(e) = plan.estimate {
+            self.estimate = e;
+        }
+        if let Some(e) = self.estimate_override {
+            self.estimate = e.map(|x| x as f64);
+        }
+        let mut frames = Vec::new();
+        for i in 0..UUVS_PER_FORMATION {
+            if let Some(p) = self.mtp_override[i] {
+                plan.waypoints[i] = vec![p];
+            }
+            let wps = std::mem::take(&mut plan.waypoints[i]);
+            if wps.is_empty() {
+                continue;
+            }
+            let changed = wps != self.last_sent[i].0;
+            if changed || tick >= self.last_sent[i].1 + RESEND_EVERY {
+                if changed {
+                    self.seq[i] += 1;
+                }
+                let msg = LinkMsg::Mtp(MtpCommand { seq: self.seq[i], waypoints: wps.clone() });
+                frames.push(Outgoing { dst: VehicleId::Uuv { f: self.f, i: i as u8 + 1 }, msg });
+                self.last_sent[i] = (wps, tick);
+            }
+        }
+        let known: Vec<[f64; 3]> = self.views.iter().flatten().map(|v| v.position().into()).collect();
+        let here = Vec2::new(s.pose[0], s.pose[1]);
+        let want = if known.is_empty() { Vec2::zeros() } else { (formation_point(&known, self.d_max).0 - here) * STATION_GAIN };
+        frames.push(Outgoing { dst: VehicleId::Uav, msg: LinkMsg::Summary(self.summary(tick, here, &known, detections)) });
+        Outbox { command: Command::UsvVelocity(want.into()), frames }
+    }
+
+    fn apply_override(&mut self, action: OverrideAction) {
+        match action {
+            OverrideAction::Estimate(e) => self.estimate_override = Some(e),
+            OverrideAction::Mtp { uuv, point } => {
+                if let Some(i) = self.uuv_index(uuv) {
+                    self.mtp_override[i] = Some(point);
+                }
+            }
+            OverrideAction::Clear => {
+                self.estimate_override = None;
+                self.mtp_override = [None; UUVS_PER_FORMATION];
+            }
+        }
+    }
+
+    fn summary(&self, tick: u64, here: Vec2, known: &[[f64; 3]], detections: Vec<[f32; 3]>) -> FormationSummary {
+        FormationSummary {
+            formation: self.f,
+            tick,
+            usv: [here.x as f32, here.y as f32],
+            estimate: to_f32(&self.estimate),
+            uuvs: known.iter().map(to_f32).collect(),
+            detections,
+            overridden: self.estimate_override.is_some() || self.mtp_override.iter().any(Option::is_some),
+        }
+    }
+}

@@ -1,0 +1,196 @@
+//! The UUV computer: follows the MTPs its USV sends, reports its state and sonar.
+//!
+//! Under degraded links it keeps following the last MTPs it heard; when it has heard
+//! nothing from its USV for `silence_timeout` seconds it holds station (brakes to
+//! rest where it is) until a command arrives again. Holding is the safe choice: it
+//! keeps the vehicle inside the area its USV last saw it in, so the USV — which
+//! moves to stay in range of its last reports — can find it again.
+
+use crate::control::{ideal_step, GeometricController, MovingController};
+use crate::outbox::{to_f32, Outbox, Outgoing};
+use hhma_links::msg::{Command, LinkMsg, MtpCommand, UuvReport, UuvSensors};
+use hhma_links::VehicleId;
+use hhma_sim::config::{Motion, Scenario};
+use hhma_sim::geom::Vec3;
+use std::collections::VecDeque;
+
+/// Settings of a UUV computer.
+#[derive(Clone, Debug)]
+pub struct UuvSettings {
+    pub motion: Motion,
+    pub ideal_speed: f64,
+    pub dt: f64,
+    /// A waypoint counts as reached within this distance (m). Paper: 1.
+    pub reach_tolerance: f64,
+    /// Hold station after this long without a message from the USV (s).
+    pub silence_timeout: f64,
+}
+
+impl UuvSettings {
+    pub fn from_scenario(sc: &Scenario) -> Self {
+        UuvSettings {
+            motion: sc.mission.motion,
+            ideal_speed: sc.mission.ideal_speed,
+            dt: sc.mission.dt,
+            reach_tolerance: 1.0,
+            silence_timeout: 60.0,
+        }
+    }
+}
+
+/// How many recently reached waypoints a UUV remembers, to skip them when a command
+/// sent before the USV knew about them arrives.
+const REACHED_MEMORY: usize = 8;
+
+/// The UUV's onboard computer (sans-IO).
+pub struct UuvComputer {
+    id: VehicleId,
+    usv: VehicleId,
+    set: UuvSettings,
+    controller: Box<dyn MovingController>,
+    brake: GeometricController,
+    queue: VecDeque<[f32; 3]>,
+    reached: VecDeque<[f32; 3]>,
+    last_seq: Option<u32>,
+    last_heard: Option<u64>,
+}
+
+impl UuvComputer {
+    /// A UUV computer driving with `controller` (the geometric one unless a moving
+    /// policy is given).
+    pub fn new(id: VehicleId, sc: &Scenario, controller: Option<Box<dyn MovingController>>) -> Self {
+        let set = UuvSettings::from_scenario(sc);
+        let brake = GeometricController { limits: sc.uuv.clone(), dt: set.dt };
+        let f = id.formation().unwrap_or(0);
+        UuvComputer {
+            id,
+            usv: VehicleId::Usv { f },
+            controller: controller.unwrap_or_else(|| Box::new(brake.clone())),
+            brake,
+            set,
+            queue: VecDeque::new(),
+            reached: VecDeque::new(),
+            last_seq: None,
+            last_heard: None,
+        }
+    }
+
+    pub fn id(&self) -> VehicleId {
+        self.id
+    }
+
+    /// The waypoints still to visit.
+    pub fn queue(&self) -> impl Iterator<Item = &[f32; 3]> {
+        self.queue.iter()
+    }
+
+    fn accept(&mut self, cmd: &MtpCommand) {
+        if self.last_seq.is_some_and(|last| cmd.seq < last) {
+            return;
+        }
+        self.last_seq = Some(cmd.seq);
+        self.queue = cmd
+            .waypoints
+            .iter()
+            .take(hhma_links::msg::MAX_WAYPOINTS)
+            .skip_while(|w| self.reached.contains(w))
+            .copied()
+            .collect();
+    }
+
+    fn mark_reached(&mut self) {
+        if let Some(w) = self.queue.pop_front() {
+            if self.reached.len() == REACHED_MEMORY {
+                self.reached.pop_front();
+            }
+            self.reached.push_back(w);
+        }
+    }
+
+    /// One tick: read the inbox, pick the command, report to the USV.
+    pub fn step(&mut self, tick: u64, s: &UuvSensors, inbox: &[LinkMsg]) -> Outbox {
+        for msg in inbox {
+            if let LinkMsg::Mtp(cmd) = msg {
+                self.accept(cmd);
+                self.last_heard = Some(tick);
+            }
+        }
+        let silent = match self.last_heard {
+            Some(t) => (tick - t) as f64 * self.set.dt > self.set.silence_timeout,
+            None => false,
+        };
+        let pos = Vec3::new(s.pose[0], s.pose[1], s.pose[2]);
+        let path: Vec<Vec3> = self.queue.iter().map(|w| Vec3::new(w[0] as f64, w[1] as f64, w[2] as f64)).collect();
+        let command = if silent || path.is_empty() {
+            match self.set.motion {
+                Motion::Ideal => Command::UuvVelocity { vel: [0.0; 3], heading: s.pose[4] },
+                Motion::Kinematic => Command::UuvAccel(self.brake.hold(s)),
+            }
+        } else {
+            match self.set.motion {
+                Motion::Ideal => {
+                    let (cmd, reached) = ideal_step(s, &path, self.set.ideal_speed, self.set.dt);
+                    for _ in 0..reached {
+                        self.mark_reached();
+                    }
+                    cmd
+                }
+                Motion::Kinematic => {
+                    if (path[0] - pos).norm() < self.set.reach_tolerance {
+                        self.mark_reached();
+                    }
+                    match self.queue.front() {
+                        None => Command::UuvAccel(self.brake.hold(s)),
+                        Some(_) => {
+                            let path = &path[path.len() - self.queue.len()..];
+                            let then: f64 = path.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+                            Command::UuvAccel(self.controller.accel(s, &path[0], then))
+                        }
+                    }
+                }
+            }
+        };
+        let report = UuvReport { tick, pose: to_f32(&s.pose), vel: to_f32(&s.vel), kappa: to_f32(&s.kappa) };
+        Outbox { command, frames: vec![Outgoing { dst: self.usv, msg: LinkMsg::Report(report) }] }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hhma_sim::uuv::UuvState;
+
+    fn sensors_at(p: Vec3) -> UuvSensors {
+        let s = UuvState::at_rest(p, 0.0);
+        UuvSensors { pose: s.pose, vel: s.vel, kappa: [0.0; 4] }
+    }
+
+    #[test]
+    fn stale_commands_skip_reached_waypoints_and_old_seqs_are_ignored() {
+        let mut sc = Scenario::default();
+        sc.mission.motion = Motion::Ideal;
+        let mut c = UuvComputer::new(VehicleId::Uuv { f: 0, i: 1 }, &sc, None);
+        let a = [1.0f32, 0.0, -20.0];
+        let b = [1.0f32, 10.0, -20.0];
+        let cmd = MtpCommand { seq: 3, waypoints: vec![a, b] };
+        c.step(0, &sensors_at(Vec3::new(0.0, 0.0, -20.0)), &[LinkMsg::Mtp(cmd.clone())]);
+        assert_eq!(c.queue().copied().collect::<Vec<_>>(), vec![b], "a reached within the tick");
+        c.step(1, &sensors_at(Vec3::new(1.0, 1.0, -20.0)), &[LinkMsg::Mtp(cmd)]);
+        assert_eq!(c.queue().copied().collect::<Vec<_>>(), vec![b], "the resent a is skipped");
+        c.step(2, &sensors_at(Vec3::new(1.0, 3.0, -20.0)), &[LinkMsg::Mtp(MtpCommand { seq: 2, waypoints: vec![a] })]);
+        assert_eq!(c.queue().copied().collect::<Vec<_>>(), vec![b], "older seq ignored");
+    }
+
+    #[test]
+    fn silence_makes_the_uuv_hold_station() {
+        let sc = Scenario::default();
+        let mut c = UuvComputer::new(VehicleId::Uuv { f: 0, i: 2 }, &sc, None);
+        let s = sensors_at(Vec3::new(50.0, 50.0, -50.0));
+        let far = MtpCommand { seq: 0, waypoints: vec![[150.0, 150.0, -50.0]] };
+        let out = c.step(0, &s, &[LinkMsg::Mtp(far)]);
+        assert!(matches!(out.command, Command::UuvAccel(a) if a[0] > 0.0), "drives towards the MTP");
+        let out = c.step(61, &s, &[]);
+        assert_eq!(out.command, Command::UuvAccel([0.0; 5]), "holds after 60 s of silence");
+        assert!(matches!(out.frames[0].msg, LinkMsg::Report(r) if r.tick == 61));
+    }
+}
