@@ -33,6 +33,15 @@
 //! Far from the 3× that would justify maintaining hand-derived gradients, so
 //! candle it is.
 //!
+//! # The moving policy of record (`train/runs/moving/`)
+//! `cargo run --release -p hhma-train --example train_moving -- --out train/runs/moving --steps 3000000 --seed 1`
+//! (default preset; run with `nice -n 10` beside three other engineers' builds,
+//! load average 7–9 on 2 cores): 3 002 368 steps in 733 iterations, 662 s wall;
+//! rollout 33 k steps/s, update 53 k samples/s. Deterministic policy on the
+//! 1000 evaluation episodes: reach 100.0 % (1000/1000), mean time to reach
+//! 69.2 s. The training reach rate is at 100 % from ≈ 1 M steps, so half the
+//! budget would likely do; the paper preset (lr 1e-5) was not run to the end.
+//!
 //! # Determinism
 //! Every draw comes from a named [`hhma_links::rng`] stream; reductions are
 //! sequential in a fixed order; the same config and seed give the same ONNX

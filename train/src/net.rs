@@ -177,14 +177,19 @@ impl Adam {
         let c1 = 1.0 - BETA1.powi(self.t as i32);
         let c2 = 1.0 - BETA2.powi(self.t as i32);
         for (i, (var, g)) in vars.iter().zip(grads).enumerate() {
-            self.m[i] = (self.m[i].affine(BETA1, 0.0)? + g.affine(1.0 - BETA1, 0.0)?)?;
-            self.v[i] = (self.v[i].affine(BETA2, 0.0)? + g.sqr()?.affine(1.0 - BETA2, 0.0)?)?;
+            // Gradients computed from tracked weights carry an op graph; without
+            // detaching, the moments would chain every step's graph together
+            // (memory growth and a stack overflow when the chain is dropped).
+            let g = g.detach();
+            self.m[i] = (self.m[i].affine(BETA1, 0.0)? + g.affine(1.0 - BETA1, 0.0)?)?.detach();
+            self.v[i] =
+                (self.v[i].affine(BETA2, 0.0)? + g.sqr()?.affine(1.0 - BETA2, 0.0)?)?.detach();
             let denom = self.v[i]
                 .affine(1.0 / c2, 0.0)?
                 .sqrt()?
                 .affine(1.0, ADAM_EPS)?;
             let delta = self.m[i].affine(self.lr / c1, 0.0)?.div(&denom)?;
-            var.set(&var.as_tensor().sub(&delta)?)?;
+            var.set(&var.as_tensor().sub(&delta)?.detach())?;
         }
         Ok(())
     }

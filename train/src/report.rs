@@ -90,6 +90,9 @@ pub fn curves_csv(history: &[IterStats]) -> String {
     s
 }
 
+/// Picks one curve's value out of an iteration's figures.
+type Metric = fn(&IterStats) -> Option<f64>;
+
 /// `curves.png`: episode return (top) and reach rate (bottom) of the training
 /// rollouts against environment steps.
 pub fn plot_curves(path: &Path, title: &str, history: &[IterStats]) -> Result<(), TrainError> {
@@ -106,7 +109,7 @@ pub fn plot_curves(path: &Path, title: &str, history: &[IterStats]) -> Result<()
         .map_err(|e| plot_err(e.to_string()))?;
     let panels = root.split_evenly((2, 1));
     let max_steps = history.last().map_or(1, |h| h.steps.max(1)) as f64;
-    let series: [(&str, fn(&IterStats) -> Option<f64>); 2] = [
+    let series: [(&str, Metric); 2] = [
         ("episode return", |h| h.mean_return),
         ("reach rate", |h| h.success_rate),
     ];
