@@ -192,9 +192,11 @@ pub enum Preset {
     /// 64, buffer 640, 10 epochs, γ 0.95. One environment of 640 steps per
     /// iteration, λ = 0.95, no entropy bonus (not given in the paper).
     Paper,
-    /// Our measured default: same γ, clip and grad norm; lr 3e-4 decaying to 0,
-    /// 16 envs × 256 steps (buffer 4096), minibatch 256, 10 epochs — the
-    /// paper's lr 1e-5 barely moves the policy within a 15-minute budget.
+    /// Our default: same γ, clip and grad norm; lr 3e-4 decaying to 0,
+    /// 16 envs × 256 steps (buffer 4096), minibatch 256, 10 epochs — common
+    /// PPO continuous-control settings, chosen for the 15-minute budget (with
+    /// them 3 M steps reach 1000/1000 episodes). Not yet measured against the
+    /// paper preset head to head; lr 1e-5 is expected to need far more steps.
     Default,
 }
 
