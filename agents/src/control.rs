@@ -43,7 +43,8 @@ impl GeometricController {
     /// Brakes to rest and levels out.
     pub fn hold(&self, s: &UuvSensors) -> [f64; 5] {
         let theta = s.pose[3];
-        let q = -theta.signum() * braking_speed(theta.abs(), self.limits.a_bound[3], self.limits.v_bound[3]);
+        let q = -theta.signum()
+            * braking_speed(theta.abs(), self.limits.a_bound[3], self.limits.v_bound[3]);
         self.towards(s, [0.0, 0.0, 0.0, q, 0.0])
     }
 }
@@ -57,14 +58,26 @@ impl MovingController for GeometricController {
         let (theta, psi) = (s.pose[3], s.pose[4]);
         // Heading: face the horizontal direction of the MTP unless nearly above it.
         let horiz = e.x.hypot(e.y);
-        let yaw_err = if horiz > 2.0 { wrap_angle(e.y.atan2(e.x) - psi) } else { 0.0 };
+        let yaw_err = if horiz > 2.0 {
+            wrap_angle(e.y.atan2(e.x) - psi)
+        } else {
+            0.0
+        };
         let r = yaw_err.signum() * braking_speed(yaw_err.abs(), lim.a_bound[4], lim.v_bound[4]);
         let q = -theta.signum() * braking_speed(theta.abs(), lim.a_bound[3], lim.v_bound[3]);
         // Translation: an earth velocity towards the MTP, slow enough to stop at the
         // end of the queued path; slower while the bow is far off the track.
         let speed = braking_speed(dist + then, lim.a_bound[0], lim.v_bound[0]);
-        let align = if horiz > 2.0 { yaw_err.cos().max(0.3) } else { 1.0 };
-        let v_earth = if dist > 1e-9 { e * (speed * align / dist) } else { Vec3::zeros() };
+        let align = if horiz > 2.0 {
+            yaw_err.cos().max(0.3)
+        } else {
+            1.0
+        };
+        let v_earth = if dist > 1e-9 {
+            e * (speed * align / dist)
+        } else {
+            Vec3::zeros()
+        };
         let v_body = j1(theta, psi).transpose() * v_earth;
         self.towards(s, [v_body.x, v_body.y, v_body.z, q, r])
     }
@@ -90,8 +103,18 @@ pub fn ideal_step(s: &UuvSensors, path: &[Vec3], speed: f64, dt: f64) -> (Comman
         }
     }
     let step = p - start;
-    let heading = if step.x.hypot(step.y) > 1e-9 { step.y.atan2(step.x) } else { s.pose[4] };
-    (Command::UuvVelocity { vel: (step / dt).into(), heading }, reached)
+    let heading = if step.x.hypot(step.y) > 1e-9 {
+        step.y.atan2(step.x)
+    } else {
+        s.pose[4]
+    };
+    (
+        Command::UuvVelocity {
+            vel: (step / dt).into(),
+            heading,
+        },
+        reached,
+    )
 }
 
 #[cfg(test)]
@@ -100,17 +123,36 @@ mod tests {
     use hhma_sim::uuv::UuvState;
 
     fn sensors(s: &UuvState) -> UuvSensors {
-        UuvSensors { pose: s.pose, vel: s.vel, kappa: [0.0; 4] }
+        UuvSensors {
+            pose: s.pose,
+            vel: s.vel,
+            kappa: [0.0; 4],
+        }
     }
 
     #[test]
     fn geometric_controller_reaches_points_within_one_metre() {
         let lim = UuvLimits::default();
-        let mut c = GeometricController { limits: lim.clone(), dt: 1.0 };
+        let mut c = GeometricController {
+            limits: lim.clone(),
+            dt: 1.0,
+        };
         for (start, psi, goal) in [
-            (Vec3::new(10.0, 10.0, -10.0), 0.0, Vec3::new(150.0, 170.0, -120.0)),
-            (Vec3::new(100.0, 100.0, -100.0), 2.0, Vec3::new(90.0, 95.0, -101.0)),
-            (Vec3::new(0.0, 200.0, -200.0), -1.0, Vec3::new(0.0, 200.0, 0.0)),
+            (
+                Vec3::new(10.0, 10.0, -10.0),
+                0.0,
+                Vec3::new(150.0, 170.0, -120.0),
+            ),
+            (
+                Vec3::new(100.0, 100.0, -100.0),
+                2.0,
+                Vec3::new(90.0, 95.0, -101.0),
+            ),
+            (
+                Vec3::new(0.0, 200.0, -200.0),
+                -1.0,
+                Vec3::new(0.0, 200.0, 0.0),
+            ),
         ] {
             let mut s = UuvState::at_rest(start, psi);
             let mut t = 0;
@@ -118,7 +160,11 @@ mod tests {
                 let a = c.accel(&sensors(&s), &goal, 0.0);
                 s.step(&a, &lim, 1.0);
                 t += 1;
-                assert!(t < 600, "did not reach {goal:?} from {start:?}: at {:?}", s.position());
+                assert!(
+                    t < 600,
+                    "did not reach {goal:?} from {start:?}: at {:?}",
+                    s.position()
+                );
             }
         }
     }

@@ -6,7 +6,7 @@ pub mod control;
 pub mod mission;
 pub mod outbox;
 pub mod planner;
+pub mod policy;
 pub mod uav;
 pub mod usv;
 pub mod uuv;
-pub mod policy;

@@ -61,7 +61,10 @@ pub struct EpisodeResult {
 /// message) is counted by the caller, never fatal.
 fn decode(bytes: &[u8]) -> Option<LinkMsg> {
     match wire::decode(bytes) {
-        Ok(Envelope { body: Body::Link(msg), .. }) => Some(msg),
+        Ok(Envelope {
+            body: Body::Link(msg),
+            ..
+        }) => Some(msg),
         _ => None,
     }
 }
@@ -69,11 +72,17 @@ fn decode(bytes: &[u8]) -> Option<LinkMsg> {
 /// Runs one episode to success or the time limit.
 pub fn run_episode(spec: &EpisodeSpec) -> EpisodeResult {
     let sc = spec.scenario;
-    let mut world = World::new(sc, spec.seed, &spec.planner.starts(sc), spec.planner.needs_oracle());
+    let mut world = World::new(
+        sc,
+        spec.seed,
+        &spec.planner.starts(sc),
+        spec.planner.needs_oracle(),
+    );
     let ids = world.vehicles();
     let mut uav = UavComputer::new(sc);
-    let mut usvs: Vec<UsvComputer> =
-        (0..sc.formations.len()).map(|f| UsvComputer::new(f as u8, sc, spec.planner.build(sc, f))).collect();
+    let mut usvs: Vec<UsvComputer> = (0..sc.formations.len())
+        .map(|f| UsvComputer::new(f as u8, sc, spec.planner.build(sc, f)))
+        .collect();
     let mut uuvs: Vec<UuvComputer> = ids
         .iter()
         .filter(|id| matches!(id, VehicleId::Uuv { .. }))
@@ -96,20 +105,29 @@ pub fn run_episode(spec: &EpisodeSpec) -> EpisodeResult {
         let (tick, now) = (world.tick(), world.time());
         for d in emu.due(now) {
             match decode(&d.frame.payload) {
-                Some(msg) => inbox.entry(d.frame.dst).or_default().push((d.frame.src, msg)),
+                Some(msg) => inbox
+                    .entry(d.frame.dst)
+                    .or_default()
+                    .push((d.frame.src, msg)),
                 None => undecodable += 1,
             }
         }
         let mut take = |id: VehicleId| inbox.remove(&id).unwrap_or_default();
         let mut outboxes: Vec<(VehicleId, Outbox)> = Vec::with_capacity(ids.len());
-        outboxes.push((VehicleId::Uav, uav.step(tick, &sensing.uav, &take(VehicleId::Uav))));
+        outboxes.push((
+            VehicleId::Uav,
+            uav.step(tick, &sensing.uav, &take(VehicleId::Uav)),
+        ));
         for (f, usv) in usvs.iter_mut().enumerate() {
             let id = VehicleId::Usv { f: f as u8 };
             let msgs = take(id);
             for (_, m) in &msgs {
                 if let LinkMsg::Report(r) = m {
                     if r.kappa[0] > 0.5 {
-                        detections.push((now, [r.kappa[1] as f64, r.kappa[2] as f64, r.kappa[3] as f64]));
+                        detections.push((
+                            now,
+                            [r.kappa[1] as f64, r.kappa[2] as f64, r.kappa[3] as f64],
+                        ));
                     }
                 }
             }
@@ -118,13 +136,18 @@ pub fn run_episode(spec: &EpisodeSpec) -> EpisodeResult {
             for k in 0..UUVS_PER_FORMATION {
                 let u = &mut uuvs[f * UUVS_PER_FORMATION + k];
                 let msgs: Vec<LinkMsg> = take(u.id()).into_iter().map(|(_, m)| m).collect();
-                outboxes.push((u.id(), u.step(tick, &sensing.uuvs[f * UUVS_PER_FORMATION + k], &msgs)));
+                outboxes.push((
+                    u.id(),
+                    u.step(tick, &sensing.uuvs[f * UUVS_PER_FORMATION + k], &msgs),
+                ));
             }
         }
         let mut commands: Vec<Command> = Vec::with_capacity(outboxes.len());
         for (src, out) in outboxes {
             for o in out.frames {
-                let Some(link) = link_between(src, o.dst) else { continue };
+                let Some(link) = link_between(src, o.dst) else {
+                    continue;
+                };
                 emu.submit(Frame {
                     link,
                     src,
@@ -168,7 +191,12 @@ mod tests {
     fn run(planner: PlannerKind, motion: Motion, seed: u64) -> EpisodeResult {
         let mut sc = Scenario::default();
         sc.mission.motion = motion;
-        run_episode(&EpisodeSpec { scenario: &sc, planner, seed, record: false })
+        run_episode(&EpisodeSpec {
+            scenario: &sc,
+            planner,
+            seed,
+            record: false,
+        })
     }
 
     #[test]
@@ -187,21 +215,40 @@ mod tests {
     #[test]
     fn usv_keeps_its_uuvs_in_range_after_settling() {
         let sc = Scenario::default();
-        for (planner, seed) in [(PlannerKind::Oracle, 11), (PlannerKind::Parallel, 12), (PlannerKind::ExtendedSquare, 13)] {
+        for (planner, seed) in [
+            (PlannerKind::Oracle, 11),
+            (PlannerKind::Parallel, 12),
+            (PlannerKind::ExtendedSquare, 13),
+        ] {
             let mut sc = sc.clone();
             sc.mission.max_time = 900.0;
-            let r = run_episode(&EpisodeSpec { scenario: &sc, planner, seed, record: true });
+            let r = run_episode(&EpisodeSpec {
+                scenario: &sc,
+                planner,
+                seed,
+                record: true,
+            });
             for snap in r.trace.iter().skip(60) {
-                let uuvs: Vec<[f64; 3]> = snap.uuvs.iter().map(|u| [u.pose[0], u.pose[1], u.pose[2]]).collect();
+                let uuvs: Vec<[f64; 3]> = snap
+                    .uuvs
+                    .iter()
+                    .map(|u| [u.pose[0], u.pose[1], u.pose[2]])
+                    .collect();
                 if !hhma_sim::usv::formation_point(&uuvs, sc.usv.d_max).1 {
                     continue;
                 }
                 let usv = snap.usvs[0];
                 let worst = uuvs
                     .iter()
-                    .map(|u| ((u[0] - usv[0]).powi(2) + (u[1] - usv[1]).powi(2) + u[2] * u[2]).sqrt())
+                    .map(|u| {
+                        ((u[0] - usv[0]).powi(2) + (u[1] - usv[1]).powi(2) + u[2] * u[2]).sqrt()
+                    })
                     .fold(0.0, f64::max);
-                assert!(worst < sc.usv.d_max, "{planner} seed {seed} t={}: {worst:.1} m", snap.time);
+                assert!(
+                    worst < sc.usv.d_max,
+                    "{planner} seed {seed} t={}: {worst:.1} m",
+                    snap.time
+                );
             }
         }
     }
@@ -213,18 +260,34 @@ mod tests {
         sc.links.acoustic.sound_speed = 1500.0;
         sc.links.acoustic.bitrate = 1000.0;
         sc.mission.max_time = 300.0;
-        let go = || run_episode(&EpisodeSpec { scenario: &sc, planner: PlannerKind::Oracle, seed: 4, record: false });
+        let go = || {
+            run_episode(&EpisodeSpec {
+                scenario: &sc,
+                planner: PlannerKind::Oracle,
+                seed: 4,
+                record: false,
+            })
+        };
         let (a, b) = (go(), go());
-        assert_eq!(serde_json::to_string(&a).unwrap(), serde_json::to_string(&b).unwrap());
+        assert_eq!(
+            serde_json::to_string(&a).unwrap(),
+            serde_json::to_string(&b).unwrap()
+        );
         let ac = &a.links["acoustic"];
         assert!(ac.dropped_loss > 0 && ac.delivered > 0, "{ac:?}");
-        assert!(a.success, "the oracle still finds the target through 30 % loss");
+        assert!(
+            a.success,
+            "the oracle still finds the target through 30 % loss"
+        );
     }
 
     #[test]
     fn same_seed_same_episode() {
         let a = run(PlannerKind::Parallel, Motion::Kinematic, 3);
         let b = run(PlannerKind::Parallel, Motion::Kinematic, 3);
-        assert_eq!(serde_json::to_string(&a).unwrap(), serde_json::to_string(&b).unwrap());
+        assert_eq!(
+            serde_json::to_string(&a).unwrap(),
+            serde_json::to_string(&b).unwrap()
+        );
     }
 }

@@ -23,7 +23,9 @@ pub struct Outbox {
 pub fn link_between(a: VehicleId, b: VehicleId) -> Option<Link> {
     use VehicleId::*;
     match (a, b) {
-        (Uuv { f, .. }, Usv { f: g }) | (Usv { f: g }, Uuv { f, .. }) if f == g => Some(Link::Acoustic),
+        (Uuv { f, .. }, Usv { f: g }) | (Usv { f: g }, Uuv { f, .. }) if f == g => {
+            Some(Link::Acoustic)
+        }
         (Usv { .. }, Uav) | (Uav, Usv { .. }) => Some(Link::Rf),
         _ => None,
     }
@@ -46,9 +48,15 @@ mod tests {
     #[test]
     fn links_follow_the_hierarchy() {
         let uuv = VehicleId::Uuv { f: 0, i: 1 };
-        assert_eq!(link_between(uuv, VehicleId::Usv { f: 0 }), Some(Link::Acoustic));
+        assert_eq!(
+            link_between(uuv, VehicleId::Usv { f: 0 }),
+            Some(Link::Acoustic)
+        );
         assert_eq!(link_between(uuv, VehicleId::Usv { f: 1 }), None);
-        assert_eq!(link_between(VehicleId::Uav, VehicleId::Usv { f: 1 }), Some(Link::Rf));
+        assert_eq!(
+            link_between(VehicleId::Uav, VehicleId::Usv { f: 1 }),
+            Some(Link::Rf)
+        );
         assert_eq!(link_between(uuv, VehicleId::Uav), None);
     }
 }

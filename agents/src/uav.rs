@@ -20,12 +20,20 @@ pub struct UavComputer {
 
 impl UavComputer {
     pub fn new(sc: &Scenario) -> Self {
-        UavComputer { waypoints: sc.uav.waypoints(), next: 0, speed: sc.uav.speed, latest: vec![None; sc.formations.len()] }
+        UavComputer {
+            waypoints: sc.uav.waypoints(),
+            next: 0,
+            speed: sc.uav.speed,
+            latest: vec![None; sc.formations.len()],
+        }
     }
 
     /// The summary for the HCC: the latest of every formation heard from.
     pub fn hcc_summary(&self, tick: u64) -> HccSummary {
-        HccSummary { tick, formations: self.latest.iter().flatten().cloned().collect() }
+        HccSummary {
+            tick,
+            formations: self.latest.iter().flatten().cloned().collect(),
+        }
     }
 
     /// One tick: keep the newest summary per formation, fly on.
@@ -46,7 +54,14 @@ impl UavComputer {
             goal = self.waypoints[self.next];
         }
         let d = goal - here;
-        let want = if d.norm() > self.speed { d * (self.speed / d.norm()) } else { d };
-        Outbox { command: Command::UavVelocity(want.into()), frames: Vec::new() }
+        let want = if d.norm() > self.speed {
+            d * (self.speed / d.norm())
+        } else {
+            d
+        };
+        Outbox {
+            command: Command::UavVelocity(want.into()),
+            frames: Vec::new(),
+        }
     }
 }

@@ -57,7 +57,11 @@ impl UsvComputer {
 
     fn uuv_index(&self, id: VehicleId) -> Option<usize> {
         match id {
-            VehicleId::Uuv { f, i } if f == self.f && (1..=UUVS_PER_FORMATION as u8).contains(&i) => Some(i as usize - 1),
+            VehicleId::Uuv { f, i }
+                if f == self.f && (1..=UUVS_PER_FORMATION as u8).contains(&i) =>
+            {
+                Some(i as usize - 1)
+            }
             _ => None,
         }
     }
@@ -84,7 +88,11 @@ impl UsvComputer {
         for v in self.views.iter_mut().flatten() {
             v.age = tick.saturating_sub(v.report.tick);
         }
-        let input = PlanInput { tick, uuvs: &self.views, oracle_target: s.oracle_target.map(Vec3::from) };
+        let input = PlanInput {
+            tick,
+            uuvs: &self.views,
+            oracle_target: s.oracle_target.map(Vec3::from),
+        };
         let mut plan = self.planner.plan(&input);
         if let Some(e) = plan.estimate {
             self.estimate = e;
@@ -106,16 +114,40 @@ impl UsvComputer {
                 if changed {
                     self.seq[i] += 1;
                 }
-                let msg = LinkMsg::Mtp(MtpCommand { seq: self.seq[i], waypoints: wps.clone() });
-                frames.push(Outgoing { dst: VehicleId::Uuv { f: self.f, i: i as u8 + 1 }, msg });
+                let msg = LinkMsg::Mtp(MtpCommand {
+                    seq: self.seq[i],
+                    waypoints: wps.clone(),
+                });
+                frames.push(Outgoing {
+                    dst: VehicleId::Uuv {
+                        f: self.f,
+                        i: i as u8 + 1,
+                    },
+                    msg,
+                });
                 self.last_sent[i] = (wps, tick);
             }
         }
-        let known: Vec<[f64; 3]> = self.views.iter().flatten().map(|v| v.position().into()).collect();
+        let known: Vec<[f64; 3]> = self
+            .views
+            .iter()
+            .flatten()
+            .map(|v| v.position().into())
+            .collect();
         let here = Vec2::new(s.pose[0], s.pose[1]);
-        let want = if known.is_empty() { Vec2::zeros() } else { (formation_point(&known, self.d_max).0 - here) * STATION_GAIN };
-        frames.push(Outgoing { dst: VehicleId::Uav, msg: LinkMsg::Summary(self.summary(tick, here, &known, detections)) });
-        Outbox { command: Command::UsvVelocity(want.into()), frames }
+        let want = if known.is_empty() {
+            Vec2::zeros()
+        } else {
+            (formation_point(&known, self.d_max).0 - here) * STATION_GAIN
+        };
+        frames.push(Outgoing {
+            dst: VehicleId::Uav,
+            msg: LinkMsg::Summary(self.summary(tick, here, &known, detections)),
+        });
+        Outbox {
+            command: Command::UsvVelocity(want.into()),
+            frames,
+        }
     }
 
     fn apply_override(&mut self, action: OverrideAction) {
@@ -133,7 +165,13 @@ impl UsvComputer {
         }
     }
 
-    fn summary(&self, tick: u64, here: Vec2, known: &[[f64; 3]], detections: Vec<[f32; 3]>) -> FormationSummary {
+    fn summary(
+        &self,
+        tick: u64,
+        here: Vec2,
+        known: &[[f64; 3]],
+        detections: Vec<[f32; 3]>,
+    ) -> FormationSummary {
         FormationSummary {
             formation: self.f,
             tick,
@@ -141,7 +179,8 @@ impl UsvComputer {
             estimate: to_f32(&self.estimate),
             uuvs: known.iter().map(to_f32).collect(),
             detections,
-            overridden: self.estimate_override.is_some() || self.mtp_override.iter().any(Option::is_some),
+            overridden: self.estimate_override.is_some()
+                || self.mtp_override.iter().any(Option::is_some),
         }
     }
 }

@@ -58,9 +58,16 @@ pub struct UuvComputer {
 impl UuvComputer {
     /// A UUV computer driving with `controller` (the geometric one unless a moving
     /// policy is given).
-    pub fn new(id: VehicleId, sc: &Scenario, controller: Option<Box<dyn MovingController>>) -> Self {
+    pub fn new(
+        id: VehicleId,
+        sc: &Scenario,
+        controller: Option<Box<dyn MovingController>>,
+    ) -> Self {
         let set = UuvSettings::from_scenario(sc);
-        let brake = GeometricController { limits: sc.uuv.clone(), dt: set.dt };
+        let brake = GeometricController {
+            limits: sc.uuv.clone(),
+            dt: set.dt,
+        };
         let f = id.formation().unwrap_or(0);
         UuvComputer {
             id,
@@ -120,10 +127,17 @@ impl UuvComputer {
             None => false,
         };
         let pos = Vec3::new(s.pose[0], s.pose[1], s.pose[2]);
-        let path: Vec<Vec3> = self.queue.iter().map(|w| Vec3::new(w[0] as f64, w[1] as f64, w[2] as f64)).collect();
+        let path: Vec<Vec3> = self
+            .queue
+            .iter()
+            .map(|w| Vec3::new(w[0] as f64, w[1] as f64, w[2] as f64))
+            .collect();
         let command = if silent || path.is_empty() {
             match self.set.motion {
-                Motion::Ideal => Command::UuvVelocity { vel: [0.0; 3], heading: s.pose[4] },
+                Motion::Ideal => Command::UuvVelocity {
+                    vel: [0.0; 3],
+                    heading: s.pose[4],
+                },
                 Motion::Kinematic => Command::UuvAccel(self.brake.hold(s)),
             }
         } else {
@@ -150,8 +164,19 @@ impl UuvComputer {
                 }
             }
         };
-        let report = UuvReport { tick, pose: to_f32(&s.pose), vel: to_f32(&s.vel), kappa: to_f32(&s.kappa) };
-        Outbox { command, frames: vec![Outgoing { dst: self.usv, msg: LinkMsg::Report(report) }] }
+        let report = UuvReport {
+            tick,
+            pose: to_f32(&s.pose),
+            vel: to_f32(&s.vel),
+            kappa: to_f32(&s.kappa),
+        };
+        Outbox {
+            command,
+            frames: vec![Outgoing {
+                dst: self.usv,
+                msg: LinkMsg::Report(report),
+            }],
+        }
     }
 }
 
@@ -162,7 +187,11 @@ mod tests {
 
     fn sensors_at(p: Vec3) -> UuvSensors {
         let s = UuvState::at_rest(p, 0.0);
-        UuvSensors { pose: s.pose, vel: s.vel, kappa: [0.0; 4] }
+        UuvSensors {
+            pose: s.pose,
+            vel: s.vel,
+            kappa: [0.0; 4],
+        }
     }
 
     #[test]
@@ -172,13 +201,43 @@ mod tests {
         let mut c = UuvComputer::new(VehicleId::Uuv { f: 0, i: 1 }, &sc, None);
         let a = [1.0f32, 0.0, -20.0];
         let b = [1.0f32, 10.0, -20.0];
-        let cmd = MtpCommand { seq: 3, waypoints: vec![a, b] };
-        c.step(0, &sensors_at(Vec3::new(0.0, 0.0, -20.0)), &[LinkMsg::Mtp(cmd.clone())]);
-        assert_eq!(c.queue().copied().collect::<Vec<_>>(), vec![b], "a reached within the tick");
-        c.step(1, &sensors_at(Vec3::new(1.0, 1.0, -20.0)), &[LinkMsg::Mtp(cmd)]);
-        assert_eq!(c.queue().copied().collect::<Vec<_>>(), vec![b], "the resent a is skipped");
-        c.step(2, &sensors_at(Vec3::new(1.0, 3.0, -20.0)), &[LinkMsg::Mtp(MtpCommand { seq: 2, waypoints: vec![a] })]);
-        assert_eq!(c.queue().copied().collect::<Vec<_>>(), vec![b], "older seq ignored");
+        let cmd = MtpCommand {
+            seq: 3,
+            waypoints: vec![a, b],
+        };
+        c.step(
+            0,
+            &sensors_at(Vec3::new(0.0, 0.0, -20.0)),
+            &[LinkMsg::Mtp(cmd.clone())],
+        );
+        assert_eq!(
+            c.queue().copied().collect::<Vec<_>>(),
+            vec![b],
+            "a reached within the tick"
+        );
+        c.step(
+            1,
+            &sensors_at(Vec3::new(1.0, 1.0, -20.0)),
+            &[LinkMsg::Mtp(cmd)],
+        );
+        assert_eq!(
+            c.queue().copied().collect::<Vec<_>>(),
+            vec![b],
+            "the resent a is skipped"
+        );
+        c.step(
+            2,
+            &sensors_at(Vec3::new(1.0, 3.0, -20.0)),
+            &[LinkMsg::Mtp(MtpCommand {
+                seq: 2,
+                waypoints: vec![a],
+            })],
+        );
+        assert_eq!(
+            c.queue().copied().collect::<Vec<_>>(),
+            vec![b],
+            "older seq ignored"
+        );
     }
 
     #[test]
@@ -186,11 +245,21 @@ mod tests {
         let sc = Scenario::default();
         let mut c = UuvComputer::new(VehicleId::Uuv { f: 0, i: 2 }, &sc, None);
         let s = sensors_at(Vec3::new(50.0, 50.0, -50.0));
-        let far = MtpCommand { seq: 0, waypoints: vec![[150.0, 150.0, -50.0]] };
+        let far = MtpCommand {
+            seq: 0,
+            waypoints: vec![[150.0, 150.0, -50.0]],
+        };
         let out = c.step(0, &s, &[LinkMsg::Mtp(far)]);
-        assert!(matches!(out.command, Command::UuvAccel(a) if a[0] > 0.0), "drives towards the MTP");
+        assert!(
+            matches!(out.command, Command::UuvAccel(a) if a[0] > 0.0),
+            "drives towards the MTP"
+        );
         let out = c.step(61, &s, &[]);
-        assert_eq!(out.command, Command::UuvAccel([0.0; 5]), "holds after 60 s of silence");
+        assert_eq!(
+            out.command,
+            Command::UuvAccel([0.0; 5]),
+            "holds after 60 s of silence"
+        );
         assert!(matches!(out.frames[0].msg, LinkMsg::Report(r) if r.tick == 61));
     }
 }

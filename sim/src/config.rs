@@ -40,7 +40,13 @@ pub struct MissionConfig {
 
 impl Default for MissionConfig {
     fn default() -> Self {
-        MissionConfig { dt: 1.0, max_time: 4000.0, success_distance: 10.0, motion: Motion::Kinematic, ideal_speed: 2.0 }
+        MissionConfig {
+            dt: 1.0,
+            max_time: 4000.0,
+            success_distance: 10.0,
+            motion: Motion::Kinematic,
+            ideal_speed: 2.0,
+        }
     }
 }
 
@@ -57,7 +63,11 @@ pub struct RegionConfig {
 
 impl Default for RegionConfig {
     fn default() -> Self {
-        RegionConfig { uuv_box: [200.0, 200.0, 200.0], target_min: [50.0, 50.0, -150.0], target_max: [150.0, 150.0, -50.0] }
+        RegionConfig {
+            uuv_box: [200.0, 200.0, 200.0],
+            target_min: [50.0, 50.0, -150.0],
+            target_max: [150.0, 150.0, -50.0],
+        }
     }
 }
 
@@ -156,13 +166,29 @@ impl Default for Scenario {
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     #[error("{file}: cannot read: {source}")]
-    Read { file: PathBuf, source: std::io::Error },
+    Read {
+        file: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{file}:{line}: {message}")]
-    Parse { file: PathBuf, line: usize, message: String },
+    Parse {
+        file: PathBuf,
+        line: usize,
+        message: String,
+    },
     #[error("{file}: `{key}` = {value}: {allowed}")]
-    Invalid { file: PathBuf, key: String, value: String, allowed: String },
+    Invalid {
+        file: PathBuf,
+        key: String,
+        value: String,
+        allowed: String,
+    },
     #[error("{file}: `{key}`: {message}")]
-    Override { file: PathBuf, key: String, message: String },
+    Override {
+        file: PathBuf,
+        key: String,
+        message: String,
+    },
 }
 
 /// A range violation before the file name is known.
@@ -176,7 +202,11 @@ fn check(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), Bad> {
     if v.is_finite() && v >= lo && v <= hi {
         Ok(())
     } else {
-        Err(Bad { key: key.into(), value: v.to_string(), allowed: format!("must be a number in [{lo}, {hi}]") })
+        Err(Bad {
+            key: key.into(),
+            value: v.to_string(),
+            allowed: format!("must be a number in [{lo}, {hi}]"),
+        })
     }
 }
 
@@ -184,14 +214,21 @@ fn check_pos(key: &str, v: f64, hi: f64) -> Result<(), Bad> {
     if v.is_finite() && v > 0.0 && v <= hi {
         Ok(())
     } else {
-        Err(Bad { key: key.into(), value: v.to_string(), allowed: format!("must be a number in (0, {hi}]") })
+        Err(Bad {
+            key: key.into(),
+            value: v.to_string(),
+            allowed: format!("must be a number in (0, {hi}]"),
+        })
     }
 }
 
 impl Scenario {
     /// Reads and validates a scenario file.
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { file: path.into(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            file: path.into(),
+            source,
+        })?;
         Self::from_toml(&text, path)
     }
 
@@ -206,25 +243,43 @@ impl Scenario {
             // Re-parse from text to get a line number for the message.
             match toml::from_str::<Scenario>(text) {
                 Err(e2) => parse_error(text, file, &e2),
-                Ok(_) => ConfigError::Parse { file: file.into(), line: 0, message: one_line(e.message()) },
+                Ok(_) => ConfigError::Parse {
+                    file: file.into(),
+                    line: 0,
+                    message: one_line(e.message()),
+                },
             }
         })?;
-        sc.validate().map_err(|b| ConfigError::Invalid { file: file.into(), key: b.key, value: b.value, allowed: b.allowed })?;
+        sc.validate().map_err(|b| ConfigError::Invalid {
+            file: file.into(),
+            key: b.key,
+            value: b.value,
+            allowed: b.allowed,
+        })?;
         Ok(sc)
     }
 
     /// This scenario with the numeric key `dotted` (e.g. `mission.max_time`) set to
     /// `value`, validated again. Used by parameter sweeps.
     pub fn with_number(&self, dotted: &str, value: f64, file: &Path) -> Result<Self, ConfigError> {
-        let err = |message: String| ConfigError::Override { file: file.into(), key: dotted.into(), message };
+        let err = |message: String| ConfigError::Override {
+            file: file.into(),
+            key: dotted.into(),
+            message,
+        };
         let mut root = toml::Value::try_from(self).map_err(|e| err(e.to_string()))?;
         let mut slot = &mut root;
         for part in dotted.split('.') {
             slot = match slot {
-                toml::Value::Table(t) => t.get_mut(part).ok_or_else(|| err("no such key in the scenario".into()))?,
+                toml::Value::Table(t) => t
+                    .get_mut(part)
+                    .ok_or_else(|| err("no such key in the scenario".into()))?,
                 toml::Value::Array(a) => {
-                    let i: usize = part.parse().map_err(|_| err(format!("`{part}` is not an index")))?;
-                    a.get_mut(i).ok_or_else(|| err(format!("index {i} is out of range")))?
+                    let i: usize = part
+                        .parse()
+                        .map_err(|_| err(format!("`{part}` is not an index")))?;
+                    a.get_mut(i)
+                        .ok_or_else(|| err(format!("index {i} is out of range")))?
                 }
                 _ => return Err(err("no such key in the scenario".into())),
             };
@@ -232,7 +287,9 @@ impl Scenario {
         match slot {
             toml::Value::Float(f) => *f = value,
             toml::Value::Integer(i) if value.fract() == 0.0 => *i = value as i64,
-            toml::Value::Integer(_) => return Err(err(format!("takes whole numbers, not {value}"))),
+            toml::Value::Integer(_) => {
+                return Err(err(format!("takes whole numbers, not {value}")))
+            }
             _ => return Err(err("is not a numeric key".into())),
         }
         let table = match root {
@@ -252,7 +309,12 @@ impl Scenario {
         check_pos("mission.ideal_speed", m.ideal_speed, 100.0)?;
         for k in 0..3 {
             check_pos(&format!("region.uuv_box[{k}]"), self.region.uuv_box[k], 1e5)?;
-            check(&format!("region.target_min[{k}]"), self.region.target_min[k], -1e5, 1e5)?;
+            check(
+                &format!("region.target_min[{k}]"),
+                self.region.target_min[k],
+                -1e5,
+                1e5,
+            )?;
             check(
                 &format!("region.target_max[{k}]"),
                 self.region.target_max[k],
@@ -282,9 +344,18 @@ impl Scenario {
         check_pos("uav.extent", self.uav.extent, 1e5)?;
         check("target.drift_speed", self.target.drift_speed, 0.0, 10.0)?;
         check_pos("baselines.spacing", self.baselines.spacing, 1000.0)?;
-        check_pos("baselines.dense_spacing", self.baselines.dense_spacing, 1000.0)?;
+        check_pos(
+            "baselines.dense_spacing",
+            self.baselines.dense_spacing,
+            1000.0,
+        )?;
         for k in 0..3 {
-            check(&format!("baselines.start_heights[{k}]"), self.baselines.start_heights[k], -self.region.uuv_box[2], 0.0)?;
+            check(
+                &format!("baselines.start_heights[{k}]"),
+                self.baselines.start_heights[k],
+                -self.region.uuv_box[2],
+                0.0,
+            )?;
         }
         self.links.validate().map_err(|e| Bad {
             key: e.key,
@@ -305,7 +376,10 @@ impl Scenario {
     pub fn uuv_box(&self, f: usize) -> (crate::geom::Vec3, crate::geom::Vec3) {
         let o = self.formations[f].origin;
         let b = self.region.uuv_box;
-        (crate::geom::Vec3::new(o[0], o[1], -b[2]), crate::geom::Vec3::new(o[0] + b[0], o[1] + b[1], 0.0))
+        (
+            crate::geom::Vec3::new(o[0], o[1], -b[2]),
+            crate::geom::Vec3::new(o[0] + b[0], o[1] + b[1], 0.0),
+        )
     }
 
     /// Lower and upper corners of the target region.
@@ -319,8 +393,15 @@ fn one_line(s: &str) -> String {
 }
 
 fn parse_error(text: &str, file: &Path, e: &toml::de::Error) -> ConfigError {
-    let line = e.span().map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1).unwrap_or(0);
-    ConfigError::Parse { file: file.into(), line, message: one_line(e.message()) }
+    let line = e
+        .span()
+        .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1)
+        .unwrap_or(0);
+    ConfigError::Parse {
+        file: file.into(),
+        line,
+        message: one_line(e.message()),
+    }
 }
 
 #[cfg(test)]
@@ -338,7 +419,9 @@ mod tests {
 
     #[test]
     fn unknown_key_names_the_file_line_and_key() {
-        let e = parse("seed = 3\n[mission]\ndt = 1.0\nbogus = 2\n").unwrap_err().to_string();
+        let e = parse("seed = 3\n[mission]\ndt = 1.0\nbogus = 2\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("x.toml:4:"), "{e}");
         assert!(e.contains("bogus"), "{e}");
         assert!(!e.contains('\n'));
@@ -347,17 +430,44 @@ mod tests {
     #[test]
     fn out_of_range_value_names_key_value_and_range() {
         let e = parse("[sonar]\nrange = -5.0\n").unwrap_err().to_string();
-        assert_eq!(e, "x.toml: `sonar.range` = -5: must be a number in (0, 10000]");
+        assert_eq!(
+            e,
+            "x.toml: `sonar.range` = -5: must be a number in (0, 10000]"
+        );
     }
 
     #[test]
     fn with_number_sets_nested_keys_and_rejects_bad_ones() {
         let sc = Scenario::default();
         let f = Path::new("x.toml");
-        assert_eq!(sc.with_number("mission.max_time", 100.0, f).unwrap().mission.max_time, 100.0);
-        assert_eq!(sc.with_number("formations.0.origin.1", 7.0, f).unwrap().formations[0].origin[1], 7.0);
-        assert!(sc.with_number("mission.nope", 1.0, f).unwrap_err().to_string().contains("no such key"));
-        assert!(sc.with_number("mission.motion", 1.0, f).unwrap_err().to_string().contains("not a numeric"));
-        assert!(sc.with_number("sonar.range", -1.0, f).unwrap_err().to_string().contains("sonar.range"));
+        assert_eq!(
+            sc.with_number("mission.max_time", 100.0, f)
+                .unwrap()
+                .mission
+                .max_time,
+            100.0
+        );
+        assert_eq!(
+            sc.with_number("formations.0.origin.1", 7.0, f)
+                .unwrap()
+                .formations[0]
+                .origin[1],
+            7.0
+        );
+        assert!(sc
+            .with_number("mission.nope", 1.0, f)
+            .unwrap_err()
+            .to_string()
+            .contains("no such key"));
+        assert!(sc
+            .with_number("mission.motion", 1.0, f)
+            .unwrap_err()
+            .to_string()
+            .contains("not a numeric"));
+        assert!(sc
+            .with_number("sonar.range", -1.0, f)
+            .unwrap_err()
+            .to_string()
+            .contains("sonar.range"));
     }
 }

@@ -22,9 +22,15 @@ pub fn j1(theta: f64, psi: f64) -> Matrix3<f64> {
 #[inline]
 pub fn j1_from(st: f64, ct: f64, sp: f64, cp: f64) -> Matrix3<f64> {
     Matrix3::new(
-        cp * ct, -sp, cp * st, //
-        sp * ct, cp, sp * st, //
-        -st, 0.0, ct,
+        cp * ct,
+        -sp,
+        cp * st, //
+        sp * ct,
+        cp,
+        sp * st, //
+        -st,
+        0.0,
+        ct,
     )
 }
 
@@ -67,6 +73,9 @@ mod tests {
         let fwd = j1(0.0, std::f64::consts::FRAC_PI_2) * Vec3::x();
         assert!((fwd - Vec3::y()).norm() < 1e-12);
         let nose_down = j1(0.3, 0.0) * Vec3::x();
-        assert!(nose_down.z < 0.0, "positive pitch must point the nose deeper");
+        assert!(
+            nose_down.z < 0.0,
+            "positive pitch must point the nose deeper"
+        );
     }
 }

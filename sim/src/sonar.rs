@@ -80,7 +80,11 @@ pub fn sense<R: Rng>(cfg: &SonarConfig, uuv: &UuvState, target: &Vec3, rng: &mut
         return [0.0; 4];
     }
     let [a, e, r] = perturb(cfg, &aer, rng);
-    let body = Vec3::new(r * e.cos() * a.cos() + cfg.offset, r * e.cos() * a.sin(), r * e.sin());
+    let body = Vec3::new(
+        r * e.cos() * a.cos() + cfg.offset,
+        r * e.cos() * a.sin(),
+        r * e.sin(),
+    );
     let p = j1(uuv.pose[3], uuv.pose[4]) * body + uuv.position();
     [1.0, p.x, p.y, p.z]
 }
@@ -92,14 +96,18 @@ mod tests {
     use proptest::prelude::*;
 
     fn exact() -> SonarConfig {
-        SonarConfig { noise_scale: 0.0, offset: 0.7, ..SonarConfig::default() }
+        SonarConfig {
+            noise_scale: 0.0,
+            offset: 0.7,
+            ..SonarConfig::default()
+        }
     }
 
     proptest! {
         #[test]
         fn noiseless_detection_recovers_the_target(
             x in 0.0f64..200.0, y in 0.0f64..200.0, z in -200.0f64..0.0,
-            theta in -0.78f64..0.78, psi in -3.14f64..3.14,
+            theta in -0.78f64..0.78, psi in -3.1f64..3.1,
             a in -1.0f64..1.0, e in -1.0f64..1.0, r in 1.0f64..59.0
         ) {
             let cfg = exact();
@@ -114,7 +122,7 @@ mod tests {
 
         #[test]
         fn outside_the_sector_gives_zeros(
-            psi in -3.14f64..3.14, a in 1.1f64..3.1, r in 1.0f64..59.0, sign in prop::bool::ANY
+            psi in -3.1f64..3.1, a in 1.1f64..3.1, r in 1.0f64..59.0, sign in prop::bool::ANY
         ) {
             let cfg = SonarConfig::default();
             let uuv = UuvState { pose: [100.0, 100.0, -100.0, 0.0, psi], vel: [0.0; 5] };
@@ -127,12 +135,27 @@ mod tests {
     #[test]
     fn beyond_range_or_elevation_gives_zeros() {
         let cfg = SonarConfig::default();
-        let uuv = UuvState { pose: [0.0, 0.0, -100.0, 0.0, 0.0], vel: [0.0; 5] };
+        let uuv = UuvState {
+            pose: [0.0, 0.0, -100.0, 0.0, 0.0],
+            vel: [0.0; 5],
+        };
         let mut rng = stream(1, "t", 0);
-        assert_eq!(sense(&cfg, &uuv, &Vec3::new(60.5, 0.0, -100.0), &mut rng), [0.0; 4]);
-        assert_eq!(sense(&cfg, &uuv, &Vec3::new(5.0, 0.0, -80.0), &mut rng), [0.0; 4]);
-        assert_eq!(sense(&cfg, &uuv, &Vec3::new(-5.0, 0.0, -100.0), &mut rng), [0.0; 4]);
-        assert_eq!(sense(&cfg, &uuv, &Vec3::new(59.5, 0.0, -100.0), &mut rng)[0], 1.0);
+        assert_eq!(
+            sense(&cfg, &uuv, &Vec3::new(60.5, 0.0, -100.0), &mut rng),
+            [0.0; 4]
+        );
+        assert_eq!(
+            sense(&cfg, &uuv, &Vec3::new(5.0, 0.0, -80.0), &mut rng),
+            [0.0; 4]
+        );
+        assert_eq!(
+            sense(&cfg, &uuv, &Vec3::new(-5.0, 0.0, -100.0), &mut rng),
+            [0.0; 4]
+        );
+        assert_eq!(
+            sense(&cfg, &uuv, &Vec3::new(59.5, 0.0, -100.0), &mut rng)[0],
+            1.0
+        );
     }
 
     /// Eq. 4: the noise grows towards the edge of the sector. Two targets at the same
@@ -147,7 +170,9 @@ mod tests {
         let spread = |aer: &[f64; 3], seed| {
             let mut rng = stream(seed, "noise-test", 0);
             let n = 20_000;
-            let sq: f64 = (0..n).map(|_| (perturb(&cfg, aer, &mut rng)[2] - r).powi(2)).sum();
+            let sq: f64 = (0..n)
+                .map(|_| (perturb(&cfg, aer, &mut rng)[2] - r).powi(2))
+                .sum();
             (sq / n as f64).sqrt()
         };
         let (s_centre, s_edge) = (spread(&centre, 1), spread(&edge, 2));

@@ -18,7 +18,10 @@ impl Target {
     pub fn random<R: Rng>(lo: &Vec3, hi: &Vec3, drift_speed: f64, rng: &mut R) -> Self {
         let pos = Vec3::from_fn(|k, _| rng.random_range(lo[k]..=hi[k]));
         let a: f64 = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
-        Target { pos, vel: Vec3::new(a.cos(), a.sin(), 0.0) * drift_speed }
+        Target {
+            pos,
+            vel: Vec3::new(a.cos(), a.sin(), 0.0) * drift_speed,
+        }
     }
 
     /// Drifts for `dt`, reflecting off the walls of [lo, hi].
@@ -43,7 +46,10 @@ mod tests {
 
     #[test]
     fn drifting_target_stays_in_its_region() {
-        let (lo, hi) = (Vec3::new(50.0, 50.0, -150.0), Vec3::new(150.0, 150.0, -50.0));
+        let (lo, hi) = (
+            Vec3::new(50.0, 50.0, -150.0),
+            Vec3::new(150.0, 150.0, -50.0),
+        );
         let mut t = Target::random(&lo, &hi, 1.5, &mut stream(3, "target", 0));
         let start = t.pos;
         for _ in 0..2000 {

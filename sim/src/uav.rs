@@ -63,7 +63,12 @@ impl UavConfig {
 /// IAMSAR expanding square from the datum: legs S, S, 2S, 2S, 3S, … turning 90°
 /// each time, until the legs pass the extent.
 pub fn expanding_square(c: Vec2, s: f64, extent: f64) -> Vec<Vec2> {
-    let dirs = [Vec2::new(0.0, 1.0), Vec2::new(1.0, 0.0), Vec2::new(0.0, -1.0), Vec2::new(-1.0, 0.0)];
+    let dirs = [
+        Vec2::new(0.0, 1.0),
+        Vec2::new(1.0, 0.0),
+        Vec2::new(0.0, -1.0),
+        Vec2::new(-1.0, 0.0),
+    ];
     let mut p = c;
     let mut out = vec![p];
     let mut k = 0;
@@ -117,7 +122,11 @@ pub struct UavState {
 impl UavState {
     /// Flies at most `speed·dt` along the desired horizontal velocity.
     pub fn step(&mut self, want: Vec2, speed: f64, dt: f64) {
-        let want = if want.iter().all(|c| c.is_finite()) { want } else { Vec2::zeros() };
+        let want = if want.iter().all(|c| c.is_finite()) {
+            want
+        } else {
+            Vec2::zeros()
+        };
         let n = want.norm();
         let v = if n > speed { want * (speed / n) } else { want };
         self.pos[0] += v.x * dt;
@@ -151,6 +160,10 @@ mod tests {
     fn sector_returns_to_the_datum() {
         let w = sector(Vec2::new(5.0, 5.0), 50.0);
         assert_eq!(w.len(), 10);
-        assert!(w.iter().skip(1).step_by(3).all(|p| ((p - Vec2::new(5.0, 5.0)).norm() - 50.0).abs() < 1e-9));
+        assert!(w
+            .iter()
+            .skip(1)
+            .step_by(3)
+            .all(|p| ((p - Vec2::new(5.0, 5.0)).norm() - 50.0).abs() < 1e-9));
     }
 }

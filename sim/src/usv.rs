@@ -28,7 +28,12 @@ pub struct UsvConfig {
 
 impl Default for UsvConfig {
     fn default() -> Self {
-        UsvConfig { max_speed: 4.0, max_accel: 1.0, max_yaw_rate: 0.5, d_max: 250.0 }
+        UsvConfig {
+            max_speed: 4.0,
+            max_accel: 1.0,
+            max_yaw_rate: 0.5,
+            d_max: 250.0,
+        }
     }
 }
 
@@ -46,7 +51,10 @@ impl UsvState {
 
     fn earth_velocity(&self) -> Vec2 {
         let (s, c) = self.pose[2].sin_cos();
-        Vec2::new(self.vel[0] * c - self.vel[1] * s, self.vel[0] * s + self.vel[1] * c)
+        Vec2::new(
+            self.vel[0] * c - self.vel[1] * s,
+            self.vel[0] * s + self.vel[1] * c,
+        )
     }
 
     /// Moves `dt` towards the desired earth velocity `want`: the velocity changes
@@ -54,7 +62,11 @@ impl UsvState {
     /// towards the direction of travel at ≤ `max_yaw_rate` (the hull is treated as
     /// fully actuated in the plane, so sway covers what the heading lags).
     pub fn step(&mut self, want: Vec2, lim: &UsvConfig, dt: f64) {
-        let want = if want.iter().all(|c| c.is_finite()) { want } else { Vec2::zeros() };
+        let want = if want.iter().all(|c| c.is_finite()) {
+            want
+        } else {
+            Vec2::zeros()
+        };
         let want = cap(want, lim.max_speed);
         let now = self.earth_velocity();
         let v = cap(now + cap(want - now, lim.max_accel * dt), lim.max_speed);
@@ -104,7 +116,12 @@ pub fn formation_point(uuvs: &[[f64; 3]], d_max: f64) -> (Vec2, bool) {
         return (minimax_point(&q, &z2), false);
     }
     let rho: Vec<f64> = rho.iter().map(|r| r.sqrt()).collect();
-    let f = |p: &Vec2| -> f64 { q.iter().zip(&z2).map(|(qi, z2)| ((p - qi).norm_squared() + z2).sqrt()).sum() };
+    let f = |p: &Vec2| -> f64 {
+        q.iter()
+            .zip(&z2)
+            .map(|(qi, z2)| ((p - qi).norm_squared() + z2).sqrt())
+            .sum()
+    };
     let grad = |p: &Vec2| -> Vec2 {
         q.iter()
             .zip(&z2)
@@ -196,7 +213,11 @@ fn project(x: &Vec2, q: &[Vec2], rho: &[f64]) -> Vec2 {
         for (i, (qi, r)) in q.iter().zip(rho).enumerate() {
             let y = p + incr[i];
             let d = y - qi;
-            let proj = if d.norm() > *r { qi + d * (r / d.norm()) } else { y };
+            let proj = if d.norm() > *r {
+                qi + d * (r / d.norm())
+            } else {
+                y
+            };
             incr[i] = y - proj;
             p = proj;
         }
@@ -252,7 +273,13 @@ mod tests {
         let mut checked = 0;
         for _ in 0..40 {
             let uuvs: Vec<[f64; 3]> = (0..3)
-                .map(|_| [rng.random_range(0.0..400.0), rng.random_range(0.0..400.0), rng.random_range(-200.0..0.0)])
+                .map(|_| {
+                    [
+                        rng.random_range(0.0..400.0),
+                        rng.random_range(0.0..400.0),
+                        rng.random_range(-200.0..0.0),
+                    ]
+                })
                 .collect();
             let d_max = 250.0;
             let (p, feasible) = formation_point(&uuvs, d_max);
@@ -260,8 +287,14 @@ mod tests {
                 Some(best) => {
                     assert!(feasible);
                     let ours = total(&p, &uuvs);
-                    assert!(ours <= best * 1.01, "ours {ours} vs brute force {best} for {uuvs:?}");
-                    let far = uuvs.iter().map(|u| ((p.x - u[0]).powi(2) + (p.y - u[1]).powi(2) + u[2] * u[2]).sqrt()).fold(0.0, f64::max);
+                    assert!(
+                        ours <= best * 1.01,
+                        "ours {ours} vs brute force {best} for {uuvs:?}"
+                    );
+                    let far = uuvs
+                        .iter()
+                        .map(|u| ((p.x - u[0]).powi(2) + (p.y - u[1]).powi(2) + u[2] * u[2]).sqrt())
+                        .fold(0.0, f64::max);
                     assert!(far <= d_max + 1e-6);
                     checked += 1;
                 }

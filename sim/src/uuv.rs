@@ -112,9 +112,17 @@ impl UuvState {
     /// the speed capped at `max_speed`, and faces `heading`, level. The body velocity
     /// is set to the equivalent surge so reports stay meaningful.
     pub fn step_ideal(&mut self, vel: Vec3, heading: f64, max_speed: f64, dt: f64) {
-        let v = if vel.iter().all(|c| c.is_finite()) { vel } else { Vec3::zeros() };
+        let v = if vel.iter().all(|c| c.is_finite()) {
+            vel
+        } else {
+            Vec3::zeros()
+        };
         let speed = v.norm();
-        let v = if speed > max_speed { v * (max_speed / speed) } else { v };
+        let v = if speed > max_speed {
+            v * (max_speed / speed)
+        } else {
+            v
+        };
         self.pose[0] += v.x * dt;
         self.pose[1] += v.y * dt;
         self.pose[2] += v.z * dt;
@@ -149,7 +157,10 @@ mod tests {
 
     #[test]
     fn zero_acceleration_keeps_velocity() {
-        let mut s = UuvState { pose: [1.0, 2.0, -30.0, 0.2, 0.7], vel: [1.5, -0.3, 0.2, 0.05, -0.1] };
+        let mut s = UuvState {
+            pose: [1.0, 2.0, -30.0, 0.2, 0.7],
+            vel: [1.5, -0.3, 0.2, 0.05, -0.1],
+        };
         let v0 = s.vel;
         for _ in 0..20 {
             s.step(&[0.0; 5], &lim(), 1.0);
@@ -178,7 +189,11 @@ mod tests {
     #[test]
     fn non_finite_acceleration_is_ignored() {
         let mut s = UuvState::at_rest(Vec3::new(5.0, 5.0, -5.0), 0.0);
-        s.step(&[f64::NAN, f64::INFINITY, 0.0, f64::NEG_INFINITY, 0.0], &lim(), 1.0);
+        s.step(
+            &[f64::NAN, f64::INFINITY, 0.0, f64::NEG_INFINITY, 0.0],
+            &lim(),
+            1.0,
+        );
         assert!(s.pose.iter().chain(s.vel.iter()).all(|v| v.is_finite()));
         assert_eq!(s.vel, [0.0; 5]);
     }
@@ -203,7 +218,10 @@ mod tests {
         let mut h = UuvState::at_rest(Vec3::new(0.0, 0.0, -40.0), 0.0);
         h.vel[2] = 1.0;
         h.step(&[0.0; 5], &lim(), 1.0);
-        assert!(h.pose[2] > -40.0, "positive heave at zero pitch rises (body z is up)");
+        assert!(
+            h.pose[2] > -40.0,
+            "positive heave at zero pitch rises (body z is up)"
+        );
     }
 
     #[test]

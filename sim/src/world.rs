@@ -10,9 +10,9 @@ use crate::geom::Vec3;
 use crate::rng::{stream, Stream};
 use crate::sonar;
 use crate::target::Target;
+use crate::uav::UavState;
 use crate::usv::{formation_point, UsvState, Vec2};
 use crate::uuv::UuvState;
-use crate::uav::UavState;
 use hhma_links::msg::{Command, UavSensors, UsvSensors, UuvSensors};
 use hhma_links::VehicleId;
 use rand::Rng;
@@ -84,7 +84,12 @@ impl World {
     /// oracle planner may use it).
     pub fn new(cfg: &Scenario, seed: u64, starts: &Starts, oracle: bool) -> Self {
         let (tlo, thi) = cfg.target_box();
-        let target = Target::random(&tlo, &thi, cfg.target.drift_speed, &mut stream(seed, "target", 0));
+        let target = Target::random(
+            &tlo,
+            &thi,
+            cfg.target.drift_speed,
+            &mut stream(seed, "target", 0),
+        );
         let mut uuvs = Vec::new();
         let mut usvs = Vec::new();
         for f in 0..cfg.formations.len() {
@@ -94,23 +99,52 @@ impl World {
                 Starts::Random => (0..UUVS_PER_FORMATION)
                     .map(|_| {
                         let p = Vec3::from_fn(|k, _| rng.random_range(lo[k]..=hi[k]));
-                        (p, rng.random_range(-std::f64::consts::PI..std::f64::consts::PI))
+                        (
+                            p,
+                            rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+                        )
                     })
                     .collect(),
                 Starts::Fixed(v) => v[f].to_vec(),
             };
             for (i, (p, psi)) in poses.iter().enumerate() {
-                let id = VehicleId::Uuv { f: f as u8, i: i as u8 + 1 };
+                let id = VehicleId::Uuv {
+                    f: f as u8,
+                    i: i as u8 + 1,
+                };
                 let k = (f * UUVS_PER_FORMATION + i) as u64;
-                uuvs.push(UuvBody { id, state: UuvState::at_rest(*p, *psi), sonar_rng: stream(seed, "sonar", k), travelled: 0.0 });
+                uuvs.push(UuvBody {
+                    id,
+                    state: UuvState::at_rest(*p, *psi),
+                    sonar_rng: stream(seed, "sonar", k),
+                    travelled: 0.0,
+                });
             }
             let pts: Vec<[f64; 3]> = poses.iter().map(|(p, _)| [p.x, p.y, p.z]).collect();
             let (at, _) = formation_point(&pts, cfg.usv.d_max);
-            usvs.push((VehicleId::Usv { f: f as u8 }, UsvState { pose: [at.x, at.y, 0.0], vel: [0.0; 3] }));
+            usvs.push((
+                VehicleId::Usv { f: f as u8 },
+                UsvState {
+                    pose: [at.x, at.y, 0.0],
+                    vel: [0.0; 3],
+                },
+            ));
         }
         let first = cfg.uav.waypoints()[0];
-        let uav = UavState { pos: [first.x, first.y, cfg.uav.altitude], heading: 0.0 };
-        World { cfg: cfg.clone(), tick: 0, uav, usvs, uuvs, target, found: None, oracle }
+        let uav = UavState {
+            pos: [first.x, first.y, cfg.uav.altitude],
+            heading: 0.0,
+        };
+        World {
+            cfg: cfg.clone(),
+            tick: 0,
+            uav,
+            usvs,
+            uuvs,
+            target,
+            found: None,
+            oracle,
+        }
     }
 
     /// Every vehicle in the fixed processing order: UAV, then per formation the USV
@@ -119,7 +153,11 @@ impl World {
         let mut v = vec![VehicleId::Uav];
         for (f, (usv, _)) in self.usvs.iter().enumerate() {
             v.push(*usv);
-            v.extend(self.uuvs[f * UUVS_PER_FORMATION..(f + 1) * UUVS_PER_FORMATION].iter().map(|u| u.id));
+            v.extend(
+                self.uuvs[f * UUVS_PER_FORMATION..(f + 1) * UUVS_PER_FORMATION]
+                    .iter()
+                    .map(|u| u.id),
+            );
         }
         v
     }
@@ -160,7 +198,9 @@ impl World {
                 [p[0], p[1], 0.0]
             }
             VehicleId::Uuv { f, i } => {
-                let p = self.uuvs[f as usize * UUVS_PER_FORMATION + i as usize - 1].state.pose;
+                let p = self.uuvs[f as usize * UUVS_PER_FORMATION + i as usize - 1]
+                    .state
+                    .pose;
                 [p[0], p[1], p[2]]
             }
         }
@@ -182,21 +222,37 @@ impl World {
             let kappa = sonar::sense(&cfg.sonar, &u.state, &t, &mut u.sonar_rng);
             let near = (u.state.position() - t).norm() < cfg.mission.success_distance;
             let seen = match cfg.mission.motion {
-                Motion::Kinematic => sonar::in_sector(&cfg.sonar, &sonar::polar(&cfg.sonar, &u.state, &t)),
+                Motion::Kinematic => {
+                    sonar::in_sector(&cfg.sonar, &sonar::polar(&cfg.sonar, &u.state, &t))
+                }
                 Motion::Ideal => true,
             };
             if near && seen && self.found.is_none() {
-                self.found = Some(Found { time: self.tick as f64 * cfg.mission.dt, uuv: u.id });
+                self.found = Some(Found {
+                    time: self.tick as f64 * cfg.mission.dt,
+                    uuv: u.id,
+                });
             }
-            uuvs.push(UuvSensors { pose: u.state.pose, vel: u.state.vel, kappa });
+            uuvs.push(UuvSensors {
+                pose: u.state.pose,
+                vel: u.state.vel,
+                kappa,
+            });
         }
         let oracle_target = self.oracle.then_some([t.x, t.y, t.z]);
         let usvs = self
             .usvs
             .iter()
-            .map(|(_, s)| UsvSensors { pose: s.pose, vel: s.vel, oracle_target })
+            .map(|(_, s)| UsvSensors {
+                pose: s.pose,
+                vel: s.vel,
+                oracle_target,
+            })
             .collect();
-        let uav = UavSensors { pos: self.uav.pos, heading: self.uav.heading };
+        let uav = UavSensors {
+            pos: self.uav.pos,
+            heading: self.uav.heading,
+        };
         Sensing { uav, usvs, uuvs }
     }
 
@@ -223,7 +279,8 @@ impl World {
                 match next() {
                     Command::UuvAccel(a) => u.state.step(&a, &cfg.uuv, dt),
                     Command::UuvVelocity { vel, heading } => {
-                        u.state.step_ideal(Vec3::from(vel), heading, cfg.mission.ideal_speed, dt)
+                        u.state
+                            .step_ideal(Vec3::from(vel), heading, cfg.mission.ideal_speed, dt)
                     }
                     _ => u.state.step(&[0.0; 5], &cfg.uuv, dt),
                 }
@@ -260,22 +317,41 @@ mod tests {
         assert_eq!(a.snapshot(), b.snapshot());
         let fixed = Starts::Fixed(vec![[(Vec3::new(1.0, 1.0, -20.0), 0.0); 3]]);
         let c = World::new(&sc, 9, &fixed, false);
-        assert_eq!(a.target().pos, c.target().pos, "the target does not depend on the planner's starts");
-        assert_ne!(World::new(&sc, 10, &Starts::Random, false).target().pos, a.target().pos);
+        assert_eq!(
+            a.target().pos,
+            c.target().pos,
+            "the target does not depend on the planner's starts"
+        );
+        assert_ne!(
+            World::new(&sc, 10, &Starts::Random, false).target().pos,
+            a.target().pos
+        );
     }
 
     #[test]
     fn vehicle_order_is_uav_then_formations() {
         let mut sc = Scenario::default();
-        sc.formations.push(crate::config::FormationConfig { origin: [200.0, 0.0] });
+        sc.formations.push(crate::config::FormationConfig {
+            origin: [200.0, 0.0],
+        });
         let w = World::new(&sc, 1, &Starts::Random, false);
         let ids: Vec<String> = w.vehicles().iter().map(|v| v.to_string()).collect();
-        assert_eq!(ids, ["uav", "f0/usv", "f0/uuv1", "f0/uuv2", "f0/uuv3", "f1/usv", "f1/uuv1", "f1/uuv2", "f1/uuv3"]);
+        assert_eq!(
+            ids,
+            [
+                "uav", "f0/usv", "f0/uuv1", "f0/uuv2", "f0/uuv3", "f1/usv", "f1/uuv1", "f1/uuv2",
+                "f1/uuv3"
+            ]
+        );
     }
 
     #[test]
     fn ideal_mode_succeeds_on_distance_and_kinematic_needs_the_sonar() {
-        for (motion, heading, expect) in [(Motion::Ideal, std::f64::consts::PI, true), (Motion::Kinematic, std::f64::consts::PI, false), (Motion::Kinematic, 0.0, true)] {
+        for (motion, heading, expect) in [
+            (Motion::Ideal, std::f64::consts::PI, true),
+            (Motion::Kinematic, std::f64::consts::PI, false),
+            (Motion::Kinematic, 0.0, true),
+        ] {
             let mut sc = Scenario::default();
             sc.mission.motion = motion;
             let probe = World::new(&sc, 5, &Starts::Random, false);
@@ -283,7 +359,12 @@ mod tests {
             // UUV 1 five metres "behind" the target along x, facing `heading`.
             let p = t - Vec3::new(5.0, 0.0, 0.0);
             let far = (Vec3::new(0.0, 0.0, -1.0), 0.0);
-            let mut w = World::new(&sc, 5, &Starts::Fixed(vec![[(p, heading), far, far]]), false);
+            let mut w = World::new(
+                &sc,
+                5,
+                &Starts::Fixed(vec![[(p, heading), far, far]]),
+                false,
+            );
             w.sense();
             assert_eq!(w.found().is_some(), expect, "{motion:?} heading {heading}");
         }

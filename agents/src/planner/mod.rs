@@ -102,7 +102,10 @@ impl PlannerKind {
             .iter()
             .map(|f| {
                 std::array::from_fn(|i| {
-                    (Vec3::new(f.origin[0] + xy[0], f.origin[1] + xy[1], b.start_heights[i]), std::f64::consts::FRAC_PI_2)
+                    (
+                        Vec3::new(f.origin[0] + xy[0], f.origin[1] + xy[1], b.start_heights[i]),
+                        std::f64::consts::FRAC_PI_2,
+                    )
                 })
             })
             .collect();
@@ -114,9 +117,13 @@ impl PlannerKind {
         let b = &sc.baselines;
         match self {
             PlannerKind::Parallel => Box::new(Sweep::new(sc, f, parallel_path, b.spacing)),
-            PlannerKind::DenseParallel => Box::new(Sweep::new(sc, f, parallel_path, b.dense_spacing)),
+            PlannerKind::DenseParallel => {
+                Box::new(Sweep::new(sc, f, parallel_path, b.dense_spacing))
+            }
             PlannerKind::ExtendedSquare => Box::new(Sweep::new(sc, f, square_path, b.spacing)),
-            PlannerKind::DenseExtendedSquare => Box::new(Sweep::new(sc, f, square_path, b.dense_spacing)),
+            PlannerKind::DenseExtendedSquare => {
+                Box::new(Sweep::new(sc, f, square_path, b.dense_spacing))
+            }
             PlannerKind::Oracle => Box::new(Oracle),
         }
     }
@@ -136,7 +143,10 @@ pub struct UnknownPlanner(pub String);
 impl FromStr for PlannerKind {
     type Err = UnknownPlanner;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        PlannerKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| UnknownPlanner(s.to_string()))
+        PlannerKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| UnknownPlanner(s.to_string()))
     }
 }
 
@@ -150,6 +160,9 @@ mod tests {
             assert_eq!(k.name().parse::<PlannerKind>().unwrap(), k);
         }
         let e = "spiral".parse::<PlannerKind>().unwrap_err().to_string();
-        assert!(e.contains("'spiral'") && e.contains("dense-parallel"), "{e}");
+        assert!(
+            e.contains("'spiral'") && e.contains("dense-parallel"),
+            "{e}"
+        );
     }
 }

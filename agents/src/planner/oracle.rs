@@ -11,6 +11,9 @@ impl Planner for Oracle {
             return Plan::default();
         };
         let wp = [t.x as f32, t.y as f32, t.z as f32];
-        Plan { waypoints: std::array::from_fn(|_| vec![wp]), estimate: Some([t.x, t.y, t.z, 1.0]) }
+        Plan {
+            waypoints: std::array::from_fn(|_| vec![wp]),
+            estimate: Some([t.x, t.y, t.z, 1.0]),
+        }
     }
 }

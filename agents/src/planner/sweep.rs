@@ -7,6 +7,7 @@
 //! - *extended square*: IAMSAR expanding square from the start point, legs S, S, 2S,
 //!   2S, 3S, … until it passes the edge of the sweep area; the next layer flies the
 //!   same square inwards, so no transit is wasted.
+//!
 //! The dense variants use the dense spacing (10√2 m) for both tracks and layers —
 //! with 20 m cells the farthest point of a cell is 14.1 m from the nearest track, so
 //! about π/4 of the volume lies within the 10 m success distance (the paper's 78 %);
@@ -25,7 +26,12 @@ fn area(sc: &Scenario, f: usize) -> [f64; 4] {
         SweepArea::Box => [lo.x, hi.x, lo.y, hi.y],
         SweepArea::TargetRegion => {
             let (tlo, thi) = sc.target_box();
-            [tlo.x.max(lo.x), thi.x.min(hi.x), tlo.y.max(lo.y), thi.y.min(hi.y)]
+            [
+                tlo.x.max(lo.x),
+                thi.x.min(hi.x),
+                tlo.y.max(lo.y),
+                thi.y.min(hi.y),
+            ]
         }
     }
 }
@@ -57,7 +63,11 @@ fn parallel_layer(a: [f64; 4], s: f64, z: f64) -> Vec<Vec3> {
     let mut x = a[0] + s / 2.0;
     let mut up = true;
     while x <= a[1] + 1e-9 {
-        let (y0, y1) = if up { (a[2] + s / 2.0, a[3] - s / 2.0) } else { (a[3] - s / 2.0, a[2] + s / 2.0) };
+        let (y0, y1) = if up {
+            (a[2] + s / 2.0, a[3] - s / 2.0)
+        } else {
+            (a[3] - s / 2.0, a[2] + s / 2.0)
+        };
         out.push(Vec3::new(x, y0, z));
         out.push(Vec3::new(x, y1, z));
         x += s;
@@ -83,7 +93,10 @@ pub fn parallel_path(sc: &Scenario, f: usize, i: usize, s: f64) -> Vec<Vec3> {
 /// One expanding square at height z around `c`, as its corner points.
 fn square_layer(a: [f64; 4], c: [f64; 2], s: f64, z: f64) -> Vec<Vec3> {
     let dirs = [(0.0, 1.0), (1.0, 0.0), (0.0, -1.0), (-1.0, 0.0)];
-    let reach = (c[0] - a[0]).max(a[1] - c[0]).max(c[1] - a[2]).max(a[3] - c[1]);
+    let reach = (c[0] - a[0])
+        .max(a[1] - c[0])
+        .max(c[1] - a[2])
+        .max(a[3] - c[1]);
     let (mut x, mut y) = (c[0], c[1]);
     let mut out = vec![Vec3::new(x, y, z)];
     let mut k = 0;
@@ -101,7 +114,10 @@ fn square_layer(a: [f64; 4], c: [f64; 2], s: f64, z: f64) -> Vec<Vec3> {
 pub fn square_path(sc: &Scenario, f: usize, i: usize, s: f64) -> Vec<Vec3> {
     let a = area(sc, f);
     let o = sc.formations[f].origin;
-    let c = [o[0] + sc.baselines.square_start[0], o[1] + sc.baselines.square_start[1]];
+    let c = [
+        o[0] + sc.baselines.square_start[0],
+        o[1] + sc.baselines.square_start[1],
+    ];
     let mut out = Vec::new();
     for (k, z) in layers(sc, f, i, s).into_iter().enumerate() {
         let mut layer = square_layer(a, c, s, z);
@@ -134,8 +150,17 @@ impl Sweep {
     pub fn new(sc: &Scenario, f: usize, path: PathFn, spacing: f64) -> Self {
         let a = area(sc, f);
         let (lo, _) = sc.uuv_box(f);
-        let centre = [(a[0] + a[1]) / 2.0, (a[2] + a[3]) / 2.0, lo.z / 2.0, (a[1] - a[0]).hypot(a[3] - a[2]) / 2.0];
-        Sweep { paths: std::array::from_fn(|i| path(sc, f, i, spacing)), next: [0; UUVS_PER_FORMATION], centre }
+        let centre = [
+            (a[0] + a[1]) / 2.0,
+            (a[2] + a[3]) / 2.0,
+            lo.z / 2.0,
+            (a[1] - a[0]).hypot(a[3] - a[2]) / 2.0,
+        ];
+        Sweep {
+            paths: std::array::from_fn(|i| path(sc, f, i, spacing)),
+            next: [0; UUVS_PER_FORMATION],
+            centre,
+        }
     }
 
     fn progress(&mut self, i: usize, pos: &Vec3) {
@@ -163,13 +188,20 @@ impl Sweep {
 
 fn segment_distance(p: &Vec3, a: &Vec3, b: &Vec3) -> f64 {
     let ab = b - a;
-    let t = if ab.norm_squared() > 0.0 { ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0) } else { 0.0 };
+    let t = if ab.norm_squared() > 0.0 {
+        ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     (a + ab * t - p).norm()
 }
 
 impl Planner for Sweep {
     fn plan(&mut self, input: &PlanInput) -> Plan {
-        let mut plan = Plan { estimate: Some(self.centre), ..Plan::default() };
+        let mut plan = Plan {
+            estimate: Some(self.centre),
+            ..Plan::default()
+        };
         for (i, view) in input.uuvs.iter().enumerate() {
             let Some(view) = view else { continue };
             self.progress(i, &view.position());
