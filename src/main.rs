@@ -1,1 +1,329 @@
-fn main() {}
+//! `hhma`: the launcher CLI — evaluate planners, run and plot single episodes.
+
+mod eval;
+mod paper;
+mod plot;
+mod stats;
+mod sweep;
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use hhma_agents::mission::{run_episode, EpisodeSpec};
+use hhma_agents::planner::PlannerKind;
+use hhma_sim::config::{Motion, Scenario};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "hhma",
+    version,
+    about = "Heterogeneous marine search: simulate, evaluate, rehearse"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run many seeded episodes per planner; print the paper's Table II beside ours.
+    Eval(EvalArgs),
+    /// Run one episode, print its summary and plot its trajectories.
+    Episode(EpisodeArgs),
+    /// Sweep one numeric scenario key (e.g. links.acoustic.loss) over values.
+    Sweep(SweepArgs),
+    /// Check ONNX policy files against their contract and run them on both backends.
+    Inspect(InspectArgs),
+}
+
+#[derive(Args)]
+struct InspectArgs {
+    /// ONNX policy files.
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum MotionArg {
+    Ideal,
+    Kinematic,
+}
+
+/// Options that shape the scenario.
+#[derive(Args)]
+struct ScenarioArgs {
+    /// Scenario file (TOML).
+    #[arg(long, default_value = "configs/paper.toml")]
+    config: PathBuf,
+    /// Episode time limit in seconds (overrides `mission.max_time`).
+    #[arg(long)]
+    max_time: Option<f64>,
+    /// UUV motion: through the kinematics, or ideal point masses (overrides `mission.motion`).
+    #[arg(long, value_enum)]
+    motion: Option<MotionArg>,
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// `all` or a comma-separated list of planners.
+    #[arg(long, default_value = "all")]
+    planner: String,
+    #[arg(long, default_value_t = 1000)]
+    episodes: u64,
+    /// First episode seed (episode i uses seed + i); default: the scenario's seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Print the summary JSON as the last line.
+    #[arg(long)]
+    json: bool,
+    /// Output directory for eval.csv and eval.json.
+    #[arg(long, default_value = "out/eval")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct EpisodeArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    #[arg(long, default_value = "oracle")]
+    planner: String,
+    #[arg(long)]
+    seed: Option<u64>,
+    #[arg(long)]
+    json: bool,
+    /// Output directory for trajectory.png and episode.json.
+    #[arg(long, default_value = "out/episode")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct SweepArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// Dotted numeric scenario key, e.g. `links.acoustic.loss` or `usv.d_max`.
+    #[arg(long)]
+    param: String,
+    /// Comma-separated values.
+    #[arg(long, value_delimiter = ',', required = true)]
+    values: Vec<f64>,
+    #[arg(long, default_value = "oracle")]
+    planner: String,
+    #[arg(long, default_value_t = 200)]
+    episodes: u64,
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Output directory for sweep.csv and sweep.png.
+    #[arg(long, default_value = "out/sweep")]
+    out: PathBuf,
+}
+
+/// Bad usage or configuration: exit code 2 with one line.
+#[derive(Debug)]
+struct UsageError(String);
+
+impl std::fmt::Display for UsageError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for UsageError {}
+
+pub(crate) fn usage(e: impl std::fmt::Display) -> anyhow::Error {
+    UsageError(e.to_string()).into()
+}
+
+fn load_scenario(a: &ScenarioArgs) -> Result<Scenario> {
+    let mut sc = Scenario::from_file(&a.config).map_err(usage)?;
+    if let Some(t) = a.max_time {
+        sc = sc
+            .with_number("mission.max_time", t, Path::new("--max-time"))
+            .map_err(usage)?;
+    }
+    if let Some(m) = a.motion {
+        sc.mission.motion = match m {
+            MotionArg::Ideal => Motion::Ideal,
+            MotionArg::Kinematic => Motion::Kinematic,
+        };
+    }
+    Ok(sc)
+}
+
+fn parse_planners(list: &str) -> Result<Vec<PlannerKind>> {
+    if list == "all" {
+        return Ok(PlannerKind::ALL.to_vec());
+    }
+    list.split(',')
+        .map(|p| p.trim().parse::<PlannerKind>().map_err(usage))
+        .collect()
+}
+
+fn motion_name(sc: &Scenario) -> &'static str {
+    match sc.mission.motion {
+        Motion::Ideal => "ideal",
+        Motion::Kinematic => "kinematic",
+    }
+}
+
+fn cmd_eval(a: EvalArgs) -> Result<()> {
+    let sc = load_scenario(&a.scenario)?;
+    let planners = parse_planners(&a.planner)?;
+    if a.episodes == 0 {
+        return Err(usage("--episodes must be at least 1"));
+    }
+    let seed = a.seed.unwrap_or(sc.seed);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.threads.unwrap_or(0))
+        .build()?;
+    eprintln!(
+        "hhma eval: {} planner(s) × {} episodes, seeds {}..{}, motion {}, max time {} s, {} threads",
+        planners.len(),
+        a.episodes,
+        seed,
+        seed + a.episodes - 1,
+        motion_name(&sc),
+        sc.mission.max_time,
+        pool.current_num_threads()
+    );
+    let started = std::time::Instant::now();
+    let results = pool.install(|| eval::run_all(&sc, &planners, a.episodes, seed));
+    let stats = eval::summarise(&planners, &results);
+    let reference = if planners.contains(&PlannerKind::Oracle) {
+        "oracle"
+    } else {
+        planners[0].name()
+    };
+    println!("{}", eval::table(&stats, reference, motion_name(&sc)));
+    let json = eval::write_outputs(&a.out, &results, &stats)?;
+    eprintln!(
+        "wrote {0}/eval.csv and {0}/eval.json in {1:.1} s wall time",
+        a.out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    if a.json {
+        println!("{json}");
+    }
+    Ok(())
+}
+
+fn cmd_episode(a: EpisodeArgs) -> Result<()> {
+    let sc = load_scenario(&a.scenario)?;
+    let planner: PlannerKind = a.planner.parse().map_err(usage)?;
+    let seed = a.seed.unwrap_or(sc.seed);
+    let ep = run_episode(&EpisodeSpec {
+        scenario: &sc,
+        planner,
+        seed,
+        record: true,
+    });
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let png = a.out.join("trajectory.png");
+    let (mut lo, mut hi) = sc.uuv_box(0);
+    for f in 1..sc.formations.len() {
+        let (l, h) = sc.uuv_box(f);
+        lo = lo.inf(&l);
+        hi = hi.sup(&h);
+    }
+    plot::trajectory(&ep, lo.into(), hi.into(), &png)?;
+    let json = serde_json::to_string(&ep)?;
+    std::fs::write(a.out.join("episode.json"), format!("{json}\n"))?;
+    let outcome = match &ep.found_by {
+        Some(by) => format!("FOUND by {by} after {:.0} s", ep.time),
+        None => format!("NOT FOUND within {:.0} s", ep.time),
+    };
+    println!(
+        "episode: planner {} seed {} motion {} — {outcome}",
+        ep.planner,
+        ep.seed,
+        motion_name(&sc)
+    );
+    for (link, r) in &ep.links {
+        println!(
+            "  {link:>8}: sent {} delivered {} dropped {} (range {}, loss {}, collision {})",
+            r.sent,
+            r.delivered,
+            r.dropped_range + r.dropped_loss + r.dropped_collision,
+            r.dropped_range,
+            r.dropped_loss,
+            r.dropped_collision
+        );
+    }
+    let dists: Vec<String> = ep
+        .uuv_distances
+        .iter()
+        .map(|d| format!("{d:.0} m"))
+        .collect();
+    println!("  travelled: {}", dists.join(", "));
+    println!("  wrote {}", png.display());
+    if a.json {
+        println!("{json}");
+    }
+    Ok(())
+}
+
+fn cmd_sweep(a: SweepArgs) -> Result<()> {
+    let sc = load_scenario(&a.scenario)?;
+    let planners = parse_planners(&a.planner)?;
+    let seed = a.seed.unwrap_or(sc.seed);
+    let cells = sweep::run(
+        &sc,
+        &a.scenario.config,
+        &a.param,
+        &a.values,
+        &planners,
+        a.episodes,
+        seed,
+    )?;
+    println!("{}", sweep::table(&a.param, &cells));
+    sweep::write_outputs(&a.out, &a.param, &cells)?;
+    eprintln!("wrote {0}/sweep.csv and {0}/sweep.png", a.out.display());
+    Ok(())
+}
+
+/// A file that breaks its policy contract: exit code 1, after every file is reported.
+fn cmd_inspect(a: InspectArgs) -> Result<()> {
+    let mut bad = 0;
+    for f in &a.files {
+        match hhma_agents::policy::inspect(f) {
+            Ok(report) => println!("{report}"),
+            Err(e) => {
+                eprintln!("error: {e}");
+                bad += 1;
+            }
+        }
+    }
+    if bad > 0 {
+        anyhow::bail!(
+            "{bad} of {} file(s) violate their policy contract",
+            a.files.len()
+        );
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.cmd {
+        Cmd::Eval(a) => cmd_eval(a),
+        Cmd::Episode(a) => cmd_episode(a),
+        Cmd::Sweep(a) => cmd_sweep(a),
+        Cmd::Inspect(a) => cmd_inspect(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.is::<UsageError>() => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

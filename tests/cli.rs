@@ -1,0 +1,204 @@
+//! The `hhma` binary as a user runs it: bad input gives exit code 2 and one line
+//! naming the file/key/value; evaluation is deterministic across runs and threads.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn hhma(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_hhma"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("hhma runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("hhma-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn assert_usage_error(out: &Output, needles: &[&str]) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "stderr: {err}");
+    assert_eq!(
+        err.trim_end().lines().count(),
+        1,
+        "one line expected: {err}"
+    );
+    for n in needles {
+        assert!(err.contains(n), "'{n}' missing from: {err}");
+    }
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.to_string_lossy().into_owned()
+}
+
+#[test]
+fn unknown_config_key_is_a_usage_error() {
+    let d = scratch("unknown-key");
+    let cfg = write(&d, "bad.toml", "[mission]\nmax_tme = 10.0\n");
+    let out = hhma(&["eval", "--config", &cfg, "--episodes", "1"]);
+    assert_usage_error(&out, &["bad.toml:2", "max_tme"]);
+}
+
+#[test]
+fn out_of_range_value_is_a_usage_error() {
+    let d = scratch("range");
+    let cfg = write(&d, "range.toml", "[sonar]\nhalf_azimuth = 9.0\n");
+    let out = hhma(&["episode", "--config", &cfg]);
+    assert_usage_error(&out, &["range.toml", "sonar.half_azimuth", "9", "(0, 3.14"]);
+}
+
+#[test]
+fn unknown_planner_is_a_usage_error() {
+    let out = hhma(&["eval", "--planner", "parallel,zigzag", "--episodes", "1"]);
+    assert_usage_error(&out, &["'zigzag'", "dense-extended-square"]);
+}
+
+#[test]
+fn missing_config_file_is_a_usage_error() {
+    let out = hhma(&["eval", "--config", "configs/nope.toml", "--episodes", "1"]);
+    assert_usage_error(&out, &["configs/nope.toml", "cannot read"]);
+}
+
+#[test]
+fn shipped_configs_load() {
+    for cfg in ["configs/paper.toml", "configs/two-formations.toml"] {
+        let d = scratch(&cfg.replace('/', "_"));
+        let out = hhma(&[
+            "episode",
+            "--config",
+            cfg,
+            "--planner",
+            "oracle",
+            "--seed",
+            "3",
+            "--out",
+            d.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{cfg}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(d.join("trajectory.png").metadata().unwrap().len() > 10_000);
+    }
+}
+
+#[test]
+fn eval_json_is_identical_across_runs_and_thread_counts() {
+    let mut docs = Vec::new();
+    for (run, threads) in [("a", "2"), ("b", "2"), ("c", "1")] {
+        let d = scratch(&format!("det-{run}"));
+        let out = hhma(&[
+            "eval",
+            "--planner",
+            "parallel,oracle",
+            "--episodes",
+            "12",
+            "--seed",
+            "40",
+            "--max-time",
+            "600",
+            "--threads",
+            threads,
+            "--json",
+            "--out",
+            d.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let json = std::fs::read(d.join("eval.json")).unwrap();
+        let last = String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .last()
+            .unwrap()
+            .to_string();
+        assert_eq!(
+            last.as_bytes(),
+            json.trim_ascii_end(),
+            "--json prints eval.json as the last line"
+        );
+        docs.push((json, std::fs::read(d.join("eval.csv")).unwrap()));
+    }
+    assert_eq!(docs[0], docs[1], "two runs");
+    assert_eq!(docs[0], docs[2], "1 vs 2 threads");
+    let v: serde_json::Value = serde_json::from_slice(&docs[0].0).unwrap();
+    let oracle = &v["planners"][1];
+    assert_eq!(oracle["planner"], "oracle");
+    assert_eq!(oracle["success_rate"], 1.0);
+}
+
+#[test]
+fn sweep_rejects_unknown_and_non_numeric_keys() {
+    let out = hhma(&[
+        "sweep",
+        "--param",
+        "links.acoustic.los",
+        "--values",
+        "0.1",
+        "--episodes",
+        "1",
+    ]);
+    assert_usage_error(&out, &["links.acoustic.los", "no such key"]);
+    let out = hhma(&[
+        "sweep",
+        "--param",
+        "mission.motion",
+        "--values",
+        "1",
+        "--episodes",
+        "1",
+    ]);
+    assert_usage_error(&out, &["mission.motion", "not a numeric key"]);
+}
+
+#[test]
+fn sweep_writes_csv_and_png() {
+    let d = scratch("sweep");
+    let out = hhma(&[
+        "sweep",
+        "--param",
+        "links.acoustic.loss",
+        "--values",
+        "0,0.5",
+        "--planner",
+        "oracle",
+        "--episodes",
+        "4",
+        "--max-time",
+        "400",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(d.join("sweep.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    assert!(d.join("sweep.png").metadata().unwrap().len() > 10_000);
+}
+
+#[test]
+fn inspect_refuses_a_file_that_is_not_a_policy() {
+    let d = scratch("inspect");
+    let f = write(&d, "junk.onnx", "not a model");
+    let out = hhma(&["inspect", &f]);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("junk.onnx"));
+}
