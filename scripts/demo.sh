@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
-# The main job on the shipped defaults: build, then run a search mission and the
+# The main job on the shipped defaults: build (the dev profile, whose dependencies
+# are optimised; tests share the build), then run a search mission and the
 # comparison against the paper's Table II.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/hhma-target}"
 command -v cargo >/dev/null || { echo "error: cargo not found: install Rust (https://rustup.rs)" >&2; exit 1; }
 if [ -f scripts/setup-python.sh ]; then bash scripts/setup-python.sh; fi
-cargo build --release --locked --bin hhma
-hhma="$CARGO_TARGET_DIR/release/hhma"
+cargo build --locked --bin hhma
+hhma="$CARGO_TARGET_DIR/debug/hhma"
 "$hhma" episode --config configs/paper.toml --planner oracle --out out/demo
 "$hhma" episode --config configs/paper.toml --planner dense-parallel --motion ideal --out out/demo-dense-parallel
 "$hhma" eval --config configs/paper.toml --planner all --motion ideal --episodes 200 --out out/demo-eval
