@@ -19,6 +19,14 @@ fn scratch(name: &str) -> PathBuf {
     d
 }
 
+fn assert_ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 fn assert_usage_error(out: &Output, needles: &[&str]) {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "stderr: {err}");
@@ -111,11 +119,7 @@ fn eval_json_is_identical_across_runs_and_thread_counts() {
             "--out",
             d.to_str().unwrap(),
         ]);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        assert_ok(&out);
         let json = std::fs::read(d.join("eval.json")).unwrap();
         let last = String::from_utf8_lossy(&out.stdout)
             .lines()
@@ -179,11 +183,7 @@ fn sweep_writes_csv_and_png() {
         "--out",
         d.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let csv = std::fs::read_to_string(d.join("sweep.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3, "{csv}");
     assert!(d.join("sweep.png").metadata().unwrap().len() > 10_000);
