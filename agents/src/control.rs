@@ -2,8 +2,11 @@
 //!
 //! [`GeometricController`] is the deterministic reference controller (the ONNX
 //! moving policy π^M replaces it behind the [`MovingController`] trait).
-//! [`ideal_step`] is the paper's point-mass baseline motion.
+//! [`PolicyController`] runs it. [`ideal_step`] is the paper's point-mass
+//! baseline motion.
 
+use crate::actor::{Actor, Guard};
+use crate::policy::Role;
 use hhma_links::msg::{Command, UuvSensors};
 use hhma_sim::geom::{j1, wrap_angle, Vec3};
 use hhma_sim::uuv::UuvLimits;
@@ -14,6 +17,10 @@ pub trait MovingController: Send {
     /// `then` is the length of path still queued after it (a controller may carry
     /// speed through an intermediate waypoint).
     fn accel(&mut self, s: &UuvSensors, mtp: &Vec3, then: f64) -> [f64; 5];
+    /// Policy actions replaced by a safe default so far (policy controllers only).
+    fn fallbacks(&self) -> u64 {
+        0
+    }
 }
 
 /// Speed that still allows stopping within `dist` at deceleration `a` (with margin).
@@ -80,6 +87,50 @@ impl MovingController for GeometricController {
         };
         let v_body = j1(theta, psi).transpose() * v_earth;
         self.towards(s, [v_body.x, v_body.y, v_body.z, q, r])
+    }
+}
+
+/// The moving policy π^M as a controller. Observation (the moving contract):
+/// ε = [x, y, z, θ, ψ], ν = [u, v, w, q, r] and η^MTP − η^U in the earth
+/// frame; the action is the body accelerations. A refused action brakes to
+/// rest instead (the geometric controller's hold).
+pub struct PolicyController {
+    actor: Box<dyn Actor>,
+    guard: Guard,
+    brake: GeometricController,
+}
+
+impl PolicyController {
+    pub fn new(actor: Box<dyn Actor>, brake: GeometricController) -> Self {
+        PolicyController {
+            actor,
+            guard: Guard::new(Role::Moving),
+            brake,
+        }
+    }
+
+    /// The observation row for state `s` and target point `mtp`.
+    pub fn observation(s: &UuvSensors, mtp: &Vec3) -> [f32; 13] {
+        let rel = [mtp.x - s.pose[0], mtp.y - s.pose[1], mtp.z - s.pose[2]];
+        let mut obs = [0.0f32; 13];
+        for (o, v) in obs.iter_mut().zip(s.pose.iter().chain(&s.vel).chain(&rel)) {
+            *o = *v as f32;
+        }
+        obs
+    }
+}
+
+impl MovingController for PolicyController {
+    fn accel(&mut self, s: &UuvSensors, mtp: &Vec3, _then: f64) -> [f64; 5] {
+        let obs = Self::observation(s, mtp);
+        match self.guard.check(&mut *self.actor, &obs) {
+            Some(a) => std::array::from_fn(|k| a[k] as f64),
+            None => self.brake.hold(s),
+        }
+    }
+
+    fn fallbacks(&self) -> u64 {
+        self.guard.fallbacks()
     }
 }
 
@@ -167,6 +218,30 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_refused_policy_action_brakes_instead() {
+        use crate::actor::testing::Fixed;
+        let lim = UuvLimits::default();
+        let brake = GeometricController {
+            limits: lim.clone(),
+            dt: 1.0,
+        };
+        let mut s = UuvState::at_rest(Vec3::new(10.0, 10.0, -10.0), 0.0);
+        s.vel = [1.0, 0.0, 0.0, 0.0, 0.0];
+        let goal = Vec3::new(50.0, 10.0, -10.0);
+        let obs = PolicyController::observation(&sensors(&s), &goal);
+        assert_eq!(&obs[10..], &[40.0, 0.0, 0.0]);
+        let good = vec![0.1, 0.0, 0.0, 0.0, 0.0];
+        let mut c = PolicyController::new(Box::new(Fixed(Ok(good))), brake.clone());
+        assert_eq!(
+            c.accel(&sensors(&s), &goal, 0.0),
+            [0.1f32 as f64, 0.0, 0.0, 0.0, 0.0]
+        );
+        let mut c = PolicyController::new(Box::new(Fixed(Ok(vec![f32::NAN; 5]))), brake.clone());
+        assert_eq!(c.accel(&sensors(&s), &goal, 0.0), brake.hold(&sensors(&s)));
+        assert_eq!(c.fallbacks(), 1);
     }
 
     #[test]

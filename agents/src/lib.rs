@@ -2,6 +2,7 @@
 //! their planners and motion controllers, and the in-process mission loop that runs
 //! them against the simulated world.
 
+pub mod actor;
 pub mod control;
 pub mod mission;
 pub mod outbox;

@@ -7,8 +7,10 @@
 //! ideal link delivers them at the next tick, as it would between separate
 //! processes); the world advances by the commands.
 
+use crate::control::{GeometricController, MovingController, PolicyController};
 use crate::outbox::{link_between, Outbox};
-use crate::planner::PlannerKind;
+use crate::planner::{Planner, PlannerKind};
+use crate::policy::{PolicyError, PolicyFiles, Role};
 use crate::uav::UavComputer;
 use crate::usv::UsvComputer;
 use crate::uuv::UuvComputer;
@@ -17,7 +19,7 @@ use hhma_links::msg::{Command, LinkMsg};
 use hhma_links::wire::{self, Body, Envelope};
 use hhma_links::{Frame, FrameEmulator, VehicleId};
 use hhma_sim::config::Scenario;
-use hhma_sim::world::{Found, Snapshot, World, UUVS_PER_FORMATION};
+use hhma_sim::world::{Found, Sensing, Snapshot, Starts, World, UUVS_PER_FORMATION};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -26,6 +28,9 @@ use std::collections::BTreeMap;
 pub struct EpisodeSpec<'a> {
     pub scenario: &'a Scenario,
     pub planner: PlannerKind,
+    /// Policy files: the `rl` planner's π^E and π^P, and π^M for the UUVs
+    /// when `moving` is set (else the geometric controller drives).
+    pub policies: &'a PolicyFiles,
     pub seed: u64,
     /// Keep every tick's snapshot (for plots); off for bulk evaluation.
     pub record: bool,
@@ -47,6 +52,9 @@ pub struct EpisodeResult {
     pub links: BTreeMap<String, LinkReport>,
     /// Link frames that arrived but could not be decoded.
     pub undecodable: u64,
+    /// Policy actions (NaN, infinite, out of contract, failed) replaced by a
+    /// safe default, over all vehicles.
+    pub policy_fallbacks: u64,
     #[serde(skip)]
     pub trace: Vec<Snapshot>,
     /// Earth-frame sonar detections received by the USVs, with their time.
@@ -69,62 +77,163 @@ fn decode(bytes: &[u8]) -> Option<LinkMsg> {
     }
 }
 
-/// Runs one episode to success or the time limit.
-pub fn run_episode(spec: &EpisodeSpec) -> EpisodeResult {
-    let sc = spec.scenario;
-    let mut world = World::new(
-        sc,
-        spec.seed,
-        &spec.planner.starts(sc),
-        spec.planner.needs_oracle(),
-    );
-    let ids = world.vehicles();
-    let mut uav = UavComputer::new(sc);
-    let mut usvs: Vec<UsvComputer> = (0..sc.formations.len())
-        .map(|f| UsvComputer::new(f as u8, sc, spec.planner.build(sc, f)))
-        .collect();
-    let mut uuvs: Vec<UuvComputer> = ids
-        .iter()
-        .filter(|id| matches!(id, VehicleId::Uuv { .. }))
-        .map(|id| UuvComputer::new(*id, sc, None))
-        .collect();
-    let mut emu = FrameEmulator::new(&sc.links, spec.seed);
-    let mut inbox: BTreeMap<VehicleId, Vec<(VehicleId, LinkMsg)>> = BTreeMap::new();
-    let mut undecodable = 0;
-    let mut trace = Vec::new();
-    let mut detections = Vec::new();
-    let mut estimates = vec![Vec::new(); usvs.len()];
-    loop {
-        let sensing = world.sense();
-        if spec.record {
-            trace.push(world.snapshot());
+/// Who runs an episode: the method's name and starts, and the planner and
+/// UUV controllers every vehicle computer is built with.
+pub struct Crew {
+    pub planner: String,
+    pub starts: Starts,
+    /// Hand the true target to the USVs (the oracle).
+    pub oracle: bool,
+    /// One per formation.
+    pub planners: Vec<Box<dyn Planner>>,
+    /// One per UUV in vehicle order (formation-major); `None` or missing: the
+    /// geometric controller.
+    pub controllers: Vec<Option<Box<dyn MovingController>>>,
+}
+
+/// One episode in progress: the world, every vehicle computer and the link
+/// emulator, advanced one tick at a time by [`Mission::step`].
+pub struct Mission {
+    planner: String,
+    seed: u64,
+    record: bool,
+    world: World,
+    ids: Vec<VehicleId>,
+    uav: UavComputer,
+    usvs: Vec<UsvComputer>,
+    uuvs: Vec<UuvComputer>,
+    emu: FrameEmulator,
+    inbox: BTreeMap<VehicleId, Vec<(VehicleId, LinkMsg)>>,
+    sensing: Option<Sensing>,
+    undecodable: u64,
+    trace: Vec<Snapshot>,
+    detections: Vec<(f64, [f64; 3])>,
+    estimates: Vec<Vec<[f64; 4]>>,
+}
+
+impl Mission {
+    /// An episode run by `crew`. The trainer uses this to plug in its own
+    /// actors; [`Mission::from_spec`] builds the deployed ones.
+    pub fn new(sc: &Scenario, seed: u64, crew: Crew, record: bool) -> Self {
+        let world = World::new(sc, seed, &crew.starts, crew.oracle);
+        let ids = world.vehicles();
+        let usvs: Vec<UsvComputer> = crew
+            .planners
+            .into_iter()
+            .enumerate()
+            .map(|(f, p)| UsvComputer::new(f as u8, sc, p))
+            .collect();
+        let mut controllers = crew.controllers.into_iter();
+        let uuvs = ids
+            .iter()
+            .filter(|id| matches!(id, VehicleId::Uuv { .. }))
+            .map(|id| UuvComputer::new(*id, sc, controllers.next().flatten()))
+            .collect();
+        Mission {
+            planner: crew.planner,
+            seed,
+            record,
+            ids,
+            uav: UavComputer::new(sc),
+            estimates: vec![Vec::new(); usvs.len()],
+            usvs,
+            uuvs,
+            emu: FrameEmulator::new(&sc.links, seed),
+            inbox: BTreeMap::new(),
+            sensing: None,
+            undecodable: 0,
+            trace: Vec::new(),
+            detections: Vec::new(),
+            world,
         }
-        if world.done() {
-            break;
+    }
+
+    /// The episode `spec` describes, with its policies loaded.
+    ///
+    /// # Errors
+    /// A policy file is missing or violates its contract.
+    pub fn from_spec(spec: &EpisodeSpec) -> Result<Self, PolicyError> {
+        let sc = spec.scenario;
+        let planners = (0..sc.formations.len())
+            .map(|f| spec.planner.build(sc, f, spec.policies))
+            .collect::<Result<Vec<_>, _>>()?;
+        let brake = GeometricController {
+            limits: sc.uuv.clone(),
+            dt: sc.mission.dt,
+        };
+        let controllers = match &spec.policies.moving {
+            Some(_) => (0..sc.formations.len() * UUVS_PER_FORMATION)
+                .map(|_| {
+                    let p = spec.policies.load(Role::Moving)?;
+                    let c = PolicyController::new(Box::new(p), brake.clone());
+                    Ok(Some(Box::new(c) as Box<dyn MovingController>))
+                })
+                .collect::<Result<Vec<_>, PolicyError>>()?,
+            None => Vec::new(),
+        };
+        let crew = Crew {
+            planner: spec.planner.name().to_string(),
+            starts: spec.planner.starts(sc),
+            oracle: spec.planner.needs_oracle(),
+            planners,
+            controllers,
+        };
+        Ok(Mission::new(sc, spec.seed, crew, spec.record))
+    }
+
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// What the vehicles sensed at the start of the last tick stepped.
+    pub fn sensing(&self) -> Option<&Sensing> {
+        self.sensing.as_ref()
+    }
+
+    /// Formation `f`'s USV computer.
+    pub fn usv(&self, f: usize) -> &UsvComputer {
+        &self.usvs[f]
+    }
+
+    /// One tick: sense (and apply the success rule); deliver the frames due;
+    /// step every computer in the fixed vehicle order; submit their frames at
+    /// the current time (so even an ideal link delivers them at the next tick,
+    /// as between separate processes); advance the world. Returns `false`,
+    /// without stepping, once the episode is over.
+    pub fn step(&mut self) -> bool {
+        let sensing = self.world.sense();
+        if self.record {
+            self.trace.push(self.world.snapshot());
         }
-        let (tick, now) = (world.tick(), world.time());
-        for d in emu.due(now) {
+        if self.world.done() {
+            self.sensing = Some(sensing);
+            return false;
+        }
+        let (tick, now) = (self.world.tick(), self.world.time());
+        for d in self.emu.due(now) {
             match decode(&d.frame.payload) {
-                Some(msg) => inbox
+                Some(msg) => self
+                    .inbox
                     .entry(d.frame.dst)
                     .or_default()
                     .push((d.frame.src, msg)),
-                None => undecodable += 1,
+                None => self.undecodable += 1,
             }
         }
+        let inbox = &mut self.inbox;
         let mut take = |id: VehicleId| inbox.remove(&id).unwrap_or_default();
-        let mut outboxes: Vec<(VehicleId, Outbox)> = Vec::with_capacity(ids.len());
+        let mut outboxes: Vec<(VehicleId, Outbox)> = Vec::with_capacity(self.ids.len());
         outboxes.push((
             VehicleId::Uav,
-            uav.step(tick, &sensing.uav, &take(VehicleId::Uav)),
+            self.uav.step(tick, &sensing.uav, &take(VehicleId::Uav)),
         ));
-        for (f, usv) in usvs.iter_mut().enumerate() {
+        for (f, usv) in self.usvs.iter_mut().enumerate() {
             let id = VehicleId::Usv { f: f as u8 };
             let msgs = take(id);
             for (_, m) in &msgs {
                 if let LinkMsg::Report(r) = m {
                     if r.kappa[0] > 0.5 {
-                        detections.push((
+                        self.detections.push((
                             now,
                             [r.kappa[1] as f64, r.kappa[2] as f64, r.kappa[3] as f64],
                         ));
@@ -132,14 +241,12 @@ pub fn run_episode(spec: &EpisodeSpec) -> EpisodeResult {
                 }
             }
             outboxes.push((id, usv.step(tick, &sensing.usvs[f], &msgs)));
-            estimates[f].push(usv.estimate());
+            self.estimates[f].push(usv.estimate());
             for k in 0..UUVS_PER_FORMATION {
-                let u = &mut uuvs[f * UUVS_PER_FORMATION + k];
+                let n = f * UUVS_PER_FORMATION + k;
+                let u = &mut self.uuvs[n];
                 let msgs: Vec<LinkMsg> = take(u.id()).into_iter().map(|(_, m)| m).collect();
-                outboxes.push((
-                    u.id(),
-                    u.step(tick, &sensing.uuvs[f * UUVS_PER_FORMATION + k], &msgs),
-                ));
+                outboxes.push((u.id(), u.step(tick, &sensing.uuvs[n], &msgs)));
             }
         }
         let mut commands: Vec<Command> = Vec::with_capacity(outboxes.len());
@@ -148,39 +255,59 @@ pub fn run_episode(spec: &EpisodeSpec) -> EpisodeResult {
                 let Some(link) = link_between(src, o.dst) else {
                     continue;
                 };
-                emu.submit(Frame {
+                self.emu.submit(Frame {
                     link,
                     src,
                     dst: o.dst,
                     send_time: now,
-                    src_pos: world.position(src),
-                    dst_pos: world.position(o.dst),
+                    src_pos: self.world.position(src),
+                    dst_pos: self.world.position(o.dst),
                     payload: wire::encode_link(tick, src, &o.msg),
                 });
             }
             commands.push(out.command);
         }
-        world.advance(&commands);
+        self.sensing = Some(sensing);
+        self.world.advance(&commands);
+        true
     }
-    let found: Option<Found> = world.found();
-    let stats = emu.stats();
-    EpisodeResult {
-        seed: spec.seed,
-        planner: spec.planner.name().to_string(),
-        success: found.is_some(),
-        time: found.map_or(world.time(), |f| f.time),
-        found_by: found.map(|f| f.uuv.to_string()),
-        ticks: world.tick(),
-        uuv_distances: world.uuv_distances(),
-        links: [hhma_links::Link::Acoustic, hhma_links::Link::Rf]
-            .into_iter()
-            .map(|l| (l.as_str().to_string(), stats.link(l).report()))
-            .collect(),
-        undecodable,
-        trace,
-        detections,
-        estimates,
+
+    /// The episode's outcome (call after [`Mission::step`] returned `false`,
+    /// or any time to cut the episode short).
+    pub fn finish(self) -> EpisodeResult {
+        let found: Option<Found> = self.world.found();
+        let stats = self.emu.stats();
+        let policy_fallbacks = self.usvs.iter().map(UsvComputer::fallbacks).sum::<u64>()
+            + self.uuvs.iter().map(UuvComputer::fallbacks).sum::<u64>();
+        EpisodeResult {
+            seed: self.seed,
+            planner: self.planner,
+            success: found.is_some(),
+            time: found.map_or(self.world.time(), |f| f.time),
+            found_by: found.map(|f| f.uuv.to_string()),
+            ticks: self.world.tick(),
+            uuv_distances: self.world.uuv_distances(),
+            links: [hhma_links::Link::Acoustic, hhma_links::Link::Rf]
+                .into_iter()
+                .map(|l| (l.as_str().to_string(), stats.link(l).report()))
+                .collect(),
+            undecodable: self.undecodable,
+            policy_fallbacks,
+            trace: self.trace,
+            detections: self.detections,
+            estimates: self.estimates,
+        }
     }
+}
+
+/// Runs one episode to success or the time limit.
+///
+/// # Errors
+/// A policy file of `spec` is missing or violates its contract.
+pub fn run_episode(spec: &EpisodeSpec) -> Result<EpisodeResult, PolicyError> {
+    let mut m = Mission::from_spec(spec)?;
+    while m.step() {}
+    Ok(m.finish())
 }
 
 #[cfg(test)]
@@ -194,9 +321,11 @@ mod tests {
         run_episode(&EpisodeSpec {
             scenario: &sc,
             planner,
+            policies: &PolicyFiles::geometric(),
             seed,
             record: false,
         })
+        .unwrap()
     }
 
     #[test]
@@ -225,9 +354,11 @@ mod tests {
             let r = run_episode(&EpisodeSpec {
                 scenario: &sc,
                 planner,
+                policies: &PolicyFiles::geometric(),
                 seed,
                 record: true,
-            });
+            })
+            .unwrap();
             for snap in r.trace.iter().skip(60) {
                 let uuvs: Vec<[f64; 3]> = snap
                     .uuvs
@@ -264,9 +395,11 @@ mod tests {
             run_episode(&EpisodeSpec {
                 scenario: &sc,
                 planner: PlannerKind::Oracle,
+                policies: &PolicyFiles::geometric(),
                 seed: 4,
                 record: false,
             })
+            .unwrap()
         };
         let (a, b) = (go(), go());
         assert_eq!(

@@ -50,6 +50,11 @@ impl UsvComputer {
         }
     }
 
+    /// Planner actions replaced by a safe default so far.
+    pub fn fallbacks(&self) -> u64 {
+        self.planner.fallbacks()
+    }
+
     /// The current target estimate [x, y, z, r].
     pub fn estimate(&self) -> [f64; 4] {
         self.estimate
@@ -92,6 +97,7 @@ impl UsvComputer {
             tick,
             uuvs: &self.views,
             oracle_target: s.oracle_target.map(Vec3::from),
+            estimate: self.estimate,
         };
         let mut plan = self.planner.plan(&input);
         if let Some(e) = plan.estimate {

@@ -86,6 +86,11 @@ impl UuvComputer {
         self.id
     }
 
+    /// Moving-policy actions replaced by the brake so far.
+    pub fn fallbacks(&self) -> u64 {
+        self.controller.fallbacks()
+    }
+
     /// The waypoints still to visit.
     pub fn queue(&self) -> impl Iterator<Item = &[f32; 3]> {
         self.queue.iter()

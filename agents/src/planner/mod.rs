@@ -5,10 +5,14 @@
 //! policies — the `rl` planner (π^E then π^P).
 
 mod oracle;
+mod rl;
 mod sweep;
 
 pub use oracle::Oracle;
+pub use rl::{blend, RlPlanner};
 pub use sweep::{parallel_path, square_path, Sweep};
+
+use crate::policy::{PolicyError, PolicyFiles, Role};
 
 use hhma_links::msg::UuvReport;
 use hhma_sim::config::Scenario;
@@ -39,6 +43,9 @@ pub struct PlanInput<'a> {
     pub uuvs: &'a [Option<UuvView>; UUVS_PER_FORMATION],
     /// The true target: only set for the oracle.
     pub oracle_target: Option<Vec3>,
+    /// The USV's current target estimate [x, y, z, r] (the `rl` planner's
+    /// O^E(t−1), r^E(t−1); an operator override shows here).
+    pub estimate: [f64; 4],
 }
 
 /// A planner's decision: the waypoints to send each UUV (empty: send nothing new)
@@ -52,6 +59,10 @@ pub struct Plan {
 /// A formation's planner (runs on the USV).
 pub trait Planner: Send {
     fn plan(&mut self, input: &PlanInput) -> Plan;
+    /// Policy actions replaced by a safe default so far (policy planners only).
+    fn fallbacks(&self) -> u64 {
+        0
+    }
 }
 
 /// The planners by name, as the CLI and configs spell them.
@@ -62,11 +73,14 @@ pub enum PlannerKind {
     ExtendedSquare,
     DenseExtendedSquare,
     Oracle,
+    /// π^E + Eq. 11 + π^P from ONNX files (paper Sec. IV).
+    Rl,
 }
 
 impl PlannerKind {
     /// Every planner, in the order of the paper's Table II (then the oracle).
-    pub const ALL: [PlannerKind; 5] = [
+    pub const ALL: [PlannerKind; 6] = [
+        PlannerKind::Rl,
         PlannerKind::Parallel,
         PlannerKind::DenseParallel,
         PlannerKind::ExtendedSquare,
@@ -81,6 +95,7 @@ impl PlannerKind {
             PlannerKind::ExtendedSquare => "extended-square",
             PlannerKind::DenseExtendedSquare => "dense-extended-square",
             PlannerKind::Oracle => "oracle",
+            PlannerKind::Rl => "rl",
         }
     }
 
@@ -95,7 +110,7 @@ impl PlannerKind {
         let xy = match self {
             PlannerKind::Parallel | PlannerKind::DenseParallel => b.parallel_start,
             PlannerKind::ExtendedSquare | PlannerKind::DenseExtendedSquare => b.square_start,
-            PlannerKind::Oracle => return Starts::Random,
+            PlannerKind::Oracle | PlannerKind::Rl => return Starts::Random,
         };
         let per_formation = sc
             .formations
@@ -112,10 +127,21 @@ impl PlannerKind {
         Starts::Fixed(per_formation)
     }
 
-    /// A planner instance for formation `f`.
-    pub fn build(self, sc: &Scenario, f: usize) -> Box<dyn Planner> {
+    /// Whether the planner runs the estimating and planning policy files.
+    pub fn needs_policies(self) -> bool {
+        self == PlannerKind::Rl
+    }
+
+    /// A planner instance for formation `f` (the `rl` planner loads its two
+    /// policy files from `policies`).
+    pub fn build(
+        self,
+        sc: &Scenario,
+        f: usize,
+        policies: &PolicyFiles,
+    ) -> Result<Box<dyn Planner>, PolicyError> {
         let b = &sc.baselines;
-        match self {
+        Ok(match self {
             PlannerKind::Parallel => Box::new(Sweep::new(sc, f, parallel_path, b.spacing)),
             PlannerKind::DenseParallel => {
                 Box::new(Sweep::new(sc, f, parallel_path, b.dense_spacing))
@@ -125,7 +151,15 @@ impl PlannerKind {
                 Box::new(Sweep::new(sc, f, square_path, b.dense_spacing))
             }
             PlannerKind::Oracle => Box::new(Oracle),
-        }
+            PlannerKind::Rl => {
+                let o = sc.formations[f].origin;
+                Box::new(RlPlanner::new(
+                    Box::new(policies.load(Role::Estimating)?),
+                    Box::new(policies.load(Role::Planning)?),
+                    [o[0], o[1]],
+                ))
+            }
+        })
     }
 }
 
@@ -137,7 +171,7 @@ impl fmt::Display for PlannerKind {
 
 /// A planner name that does not exist.
 #[derive(Debug, thiserror::Error)]
-#[error("unknown planner '{0}' (expected one of: all, parallel, dense-parallel, extended-square, dense-extended-square, oracle)")]
+#[error("unknown planner '{0}' (expected one of: all, rl, parallel, dense-parallel, extended-square, dense-extended-square, oracle)")]
 pub struct UnknownPlanner(pub String);
 
 impl FromStr for PlannerKind {

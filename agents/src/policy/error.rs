@@ -108,6 +108,10 @@ pub enum PolicyError {
     )]
     ReservedMetadata { key: String },
 
+    /// A policy was asked for a slot the run left empty.
+    #[error("no {role} policy file given; {}", role.contract())]
+    EmptySlot { role: Role },
+
     /// The requested backend cannot be brought up in this process.
     #[error("policy backend {requested} unavailable: {reason}")]
     BackendUnavailable { requested: Backend, reason: String },

@@ -87,25 +87,32 @@ impl MlpPolicy {
         let scale = self.action_scale();
         let mut out = Vec::with_capacity(obs.len() / obs_dim * self.role.act_dim());
         for row in obs.chunks_exact(obs_dim) {
-            let mut x: Vec<f32> = row
-                .iter()
-                .zip(self.obs_mean.iter().zip(&self.obs_std))
-                .map(|(&o, (&m, &s))| (o - m) / s)
-                .collect();
-            let last = self.layers.len() - 1;
-            for (i, layer) in self.layers.iter().enumerate() {
-                x = layer.apply(&x);
-                if i < last {
-                    x.iter_mut().for_each(|v| *v = v.tanh());
-                }
-            }
             out.extend(
-                x.iter()
+                self.pre_squash(row)
+                    .iter()
                     .zip(self.action_low.iter().zip(&scale))
                     .map(|(&z, (&low, &scale))| low + (z.tanh() + 1.0) * scale),
             );
         }
         out
+    }
+
+    /// The network output z of one observation row, before the squash into
+    /// the action bounds: what a trainer's Gaussian is centred on.
+    pub fn pre_squash(&self, row: &[f32]) -> Vec<f32> {
+        let mut x: Vec<f32> = row
+            .iter()
+            .zip(self.obs_mean.iter().zip(&self.obs_std))
+            .map(|(&o, (&m, &s))| (o - m) / s)
+            .collect();
+        let last = self.layers.len() - 1;
+        for (i, layer) in self.layers.iter().enumerate() {
+            x = layer.apply(&x);
+            if i < last {
+                x.iter_mut().for_each(|v| *v = v.tanh());
+            }
+        }
+        x
     }
 
     /// A policy with random weights and normalisation, for test fixtures and

@@ -8,6 +8,7 @@
 pub mod contract;
 mod error;
 pub mod export;
+mod files;
 pub mod inspect;
 pub mod model;
 pub mod runtime;
@@ -15,6 +16,7 @@ pub mod runtime;
 pub use contract::Role;
 pub use error::PolicyError;
 pub use export::{export_onnx, Dense, MlpPolicy};
+pub use files::{PolicyFiles, MODELS_DIR};
 pub use inspect::{inspect, CrossCheck, InspectReport};
 pub use model::{Dim, ModelInfo, TensorSig};
 pub use runtime::{active_backend, Backend, Policy};

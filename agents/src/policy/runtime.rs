@@ -231,7 +231,12 @@ impl Policy {
         let (bytes, proto) = model::read(path)?;
         let info = model::validate(path, &proto, Some(expected_role))?;
         let rt = runtime(backend)?;
+        // One thread per session: the policies are small MLPs run one row at
+        // a time, and the parallelism is across episodes and vehicles; a pool
+        // per session would oversubscribe the cores. A backend that does not
+        // take the option (tract) keeps its own behaviour.
         let session = Session::builder(&rt.env)
+            .map(|b| b.with_intra_threads(1).unwrap_or_else(|e| e.recover()))
             .and_then(|mut b| b.commit_from_memory(&bytes))
             .map_err(|e| PolicyError::Session {
                 path: path.to_path_buf(),
