@@ -6,6 +6,7 @@ use crate::stats::PlannerStats;
 use anyhow::{Context, Result};
 use hhma_agents::mission::{run_episode, EpisodeResult, EpisodeSpec};
 use hhma_agents::planner::PlannerKind;
+use hhma_agents::policy::{PolicyError, PolicyFiles};
 use hhma_sim::config::Scenario;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -15,15 +16,17 @@ use std::path::Path;
 
 /// Every episode of every planner, in (planner, episode) order whatever the
 /// thread count — so the outputs are bit-identical across thread counts.
+/// An episode that cannot start (a policy file it needs) fails the whole run:
+/// no episode is silently dropped.
 pub fn run_all(
     sc: &Scenario,
-    planners: &[PlannerKind],
+    planners: &[(PlannerKind, PolicyFiles)],
     episodes: u64,
     seed: u64,
-) -> Vec<EpisodeResult> {
-    let jobs: Vec<(PlannerKind, u64)> = planners
+) -> Result<Vec<EpisodeResult>, PolicyError> {
+    let jobs: Vec<(&(PlannerKind, PolicyFiles), u64)> = planners
         .iter()
-        .flat_map(|&p| (0..episodes).map(move |i| (p, seed.wrapping_add(i))))
+        .flat_map(|p| (0..episodes).map(move |i| (p, seed.wrapping_add(i))))
         .collect();
     let bar = ProgressBar::new(jobs.len() as u64);
     bar.set_style(
@@ -33,12 +36,13 @@ pub fn run_all(
         .expect("static template")
         .progress_chars("=> "),
     );
-    let out: Vec<EpisodeResult> = jobs
+    let out = jobs
         .par_iter()
-        .map(|&(planner, seed)| {
+        .map(|&(&(planner, ref policies), seed)| {
             let r = run_episode(&EpisodeSpec {
                 scenario: sc,
                 planner,
+                policies,
                 seed,
                 record: false,
             });
@@ -50,11 +54,30 @@ pub fn run_all(
     out
 }
 
+/// Loads every policy file that `planners` will use once, so a missing or
+/// mismatched file is reported before any episode runs.
+pub fn check_policies(planners: &[(PlannerKind, PolicyFiles)]) -> Result<(), PolicyError> {
+    use hhma_agents::policy::Role;
+    for (planner, policies) in planners {
+        if policies.moving.is_some() {
+            policies.load(Role::Moving)?;
+        }
+        if planner.needs_policies() {
+            policies.load(Role::Estimating)?;
+            policies.load(Role::Planning)?;
+        }
+    }
+    Ok(())
+}
+
 /// Per-planner statistics in the order the planners were asked for.
-pub fn summarise(planners: &[PlannerKind], results: &[EpisodeResult]) -> Vec<PlannerStats> {
+pub fn summarise(
+    planners: &[(PlannerKind, PolicyFiles)],
+    results: &[EpisodeResult],
+) -> Vec<PlannerStats> {
     planners
         .iter()
-        .map(|p| {
+        .map(|(p, _)| {
             let eps: Vec<&EpisodeResult> =
                 results.iter().filter(|r| r.planner == p.name()).collect();
             PlannerStats::of(p.name(), &eps)

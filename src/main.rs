@@ -5,11 +5,13 @@ mod paper;
 mod plot;
 mod stats;
 mod sweep;
+mod train;
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use hhma_agents::mission::{run_episode, EpisodeSpec};
 use hhma_agents::planner::PlannerKind;
+use hhma_agents::policy::{Backend, PolicyFiles, MODELS_DIR};
 use hhma_sim::config::{Motion, Scenario};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -35,6 +37,8 @@ enum Cmd {
     Sweep(SweepArgs),
     /// Check ONNX policy files against their contract and run them on both backends.
     Inspect(InspectArgs),
+    /// Train policies offline: `moving` (PPO) or `search` (MPRL: estimating + planning).
+    Train(train::TrainArgs),
 }
 
 #[derive(Args)]
@@ -64,10 +68,53 @@ struct ScenarioArgs {
     motion: Option<MotionArg>,
 }
 
+/// The policy files (design.md: policies are files with a contract).
+#[derive(Args)]
+struct PolicyArgs {
+    /// π^M for every UUV. Default: models/moving.onnx for the `rl` planner;
+    /// the baselines drive with the geometric controller unless this is given.
+    #[arg(long)]
+    moving_policy: Option<PathBuf>,
+    /// π^E of the `rl` planner.
+    #[arg(long, default_value = "models/estimating.onnx")]
+    estimating_policy: PathBuf,
+    /// π^P of the `rl` planner.
+    #[arg(long, default_value = "models/planning.onnx")]
+    planning_policy: PathBuf,
+    /// Inference engine: auto (ONNX Runtime, else tract), onnxruntime or tract.
+    #[arg(long, default_value = "auto")]
+    backend: Backend,
+}
+
+impl PolicyArgs {
+    /// The files `planner` runs with.
+    fn for_planner(&self, planner: PlannerKind) -> PolicyFiles {
+        let shipped_moving = || Path::new(MODELS_DIR).join("moving.onnx");
+        PolicyFiles {
+            moving: self
+                .moving_policy
+                .clone()
+                .or_else(|| planner.needs_policies().then(shipped_moving)),
+            estimating: self.estimating_policy.clone(),
+            planning: self.planning_policy.clone(),
+            backend: self.backend,
+        }
+    }
+
+    /// Each planner with its files, every file checked once up front.
+    fn resolve(&self, planners: &[PlannerKind]) -> Result<Vec<(PlannerKind, PolicyFiles)>> {
+        let out: Vec<_> = planners.iter().map(|&p| (p, self.for_planner(p))).collect();
+        eval::check_policies(&out).map_err(usage)?;
+        Ok(out)
+    }
+}
+
 #[derive(Args)]
 struct EvalArgs {
     #[command(flatten)]
     scenario: ScenarioArgs,
+    #[command(flatten)]
+    policies: PolicyArgs,
     /// `all` or a comma-separated list of planners.
     #[arg(long, default_value = "all")]
     planner: String,
@@ -91,6 +138,8 @@ struct EvalArgs {
 struct EpisodeArgs {
     #[command(flatten)]
     scenario: ScenarioArgs,
+    #[command(flatten)]
+    policies: PolicyArgs,
     #[arg(long, default_value = "oracle")]
     planner: String,
     #[arg(long)]
@@ -106,6 +155,8 @@ struct EpisodeArgs {
 struct SweepArgs {
     #[command(flatten)]
     scenario: ScenarioArgs,
+    #[command(flatten)]
+    policies: PolicyArgs,
     /// Dotted numeric scenario key, e.g. `links.acoustic.loss` or `usv.d_max`.
     #[arg(long)]
     param: String,
@@ -173,7 +224,7 @@ fn motion_name(sc: &Scenario) -> &'static str {
 
 fn cmd_eval(a: EvalArgs) -> Result<()> {
     let sc = load_scenario(&a.scenario)?;
-    let planners = parse_planners(&a.planner)?;
+    let planners = a.policies.resolve(&parse_planners(&a.planner)?)?;
     if a.episodes == 0 {
         return Err(usage("--episodes must be at least 1"));
     }
@@ -192,13 +243,14 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
         pool.current_num_threads()
     );
     let started = std::time::Instant::now();
-    let results = pool.install(|| eval::run_all(&sc, &planners, a.episodes, seed));
+    let results = pool.install(|| eval::run_all(&sc, &planners, a.episodes, seed))?;
     let stats = eval::summarise(&planners, &results);
-    let reference = if planners.contains(&PlannerKind::Oracle) {
-        "oracle"
-    } else {
-        planners[0].name()
-    };
+    let has = |k: PlannerKind| planners.iter().any(|(p, _)| *p == k);
+    let reference = [PlannerKind::Rl, PlannerKind::Oracle]
+        .into_iter()
+        .find(|&k| has(k))
+        .unwrap_or(planners[0].0)
+        .name();
     println!("{}", eval::table(&stats, reference, motion_name(&sc)));
     let json = eval::write_outputs(&a.out, &results, &stats)?;
     eprintln!(
@@ -215,13 +267,15 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
 fn cmd_episode(a: EpisodeArgs) -> Result<()> {
     let sc = load_scenario(&a.scenario)?;
     let planner: PlannerKind = a.planner.parse().map_err(usage)?;
+    let (_, policies) = a.policies.resolve(&[planner])?.remove(0);
     let seed = a.seed.unwrap_or(sc.seed);
     let ep = run_episode(&EpisodeSpec {
         scenario: &sc,
         planner,
+        policies: &policies,
         seed,
         record: true,
-    });
+    })?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let png = a.out.join("trajectory.png");
     let (mut lo, mut hi) = sc.uuv_box(0);
@@ -260,6 +314,7 @@ fn cmd_episode(a: EpisodeArgs) -> Result<()> {
         .map(|d| format!("{d:.0} m"))
         .collect();
     println!("  travelled: {}", dists.join(", "));
+    println!("  policy fallbacks: {}", ep.policy_fallbacks);
     println!("  wrote {}", png.display());
     if a.json {
         println!("{json}");
@@ -269,7 +324,7 @@ fn cmd_episode(a: EpisodeArgs) -> Result<()> {
 
 fn cmd_sweep(a: SweepArgs) -> Result<()> {
     let sc = load_scenario(&a.scenario)?;
-    let planners = parse_planners(&a.planner)?;
+    let planners = a.policies.resolve(&parse_planners(&a.planner)?)?;
     let seed = a.seed.unwrap_or(sc.seed);
     let cells = sweep::run(
         &sc,
@@ -314,6 +369,7 @@ fn main() -> ExitCode {
         Cmd::Episode(a) => cmd_episode(a),
         Cmd::Sweep(a) => cmd_sweep(a),
         Cmd::Inspect(a) => cmd_inspect(a),
+        Cmd::Train(a) => train::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -23,6 +23,8 @@ pub struct PlannerStats {
     pub frames_sent: u64,
     pub frames_delivered: u64,
     pub frames_dropped: u64,
+    /// Policy actions replaced by a safe default, over all episodes.
+    pub policy_fallbacks: u64,
 }
 
 /// The `q`-quantile (0–1) of sorted values, by the nearest-rank rule.
@@ -54,6 +56,7 @@ impl PlannerStats {
             frames_sent: frames(|r| r.sent),
             frames_delivered: frames(|r| r.delivered),
             frames_dropped: frames(|r| r.dropped_range + r.dropped_loss + r.dropped_collision),
+            policy_fallbacks: eps.iter().map(|e| e.policy_fallbacks).sum(),
         }
     }
 }

@@ -7,6 +7,7 @@ use crate::stats::PlannerStats;
 use anyhow::{Context, Result};
 use hhma_agents::mission::EpisodeResult;
 use hhma_agents::planner::PlannerKind;
+use hhma_agents::policy::PolicyFiles;
 use hhma_sim::config::Scenario;
 use plotters::prelude::*;
 use std::fmt::Write as _;
@@ -52,7 +53,7 @@ pub fn run(
     file: &Path,
     key: &str,
     values: &[f64],
-    planners: &[PlannerKind],
+    planners: &[(PlannerKind, PolicyFiles)],
     episodes: u64,
     seed: u64,
 ) -> Result<Vec<Cell>> {
@@ -65,8 +66,8 @@ pub fn run(
     let mut cells = Vec::new();
     for (v, s) in values.iter().zip(&scenarios) {
         eprintln!("{key} = {v}");
-        let results = eval::run_all(s, planners, episodes, seed);
-        for p in planners {
+        let results = eval::run_all(s, planners, episodes, seed)?;
+        for (p, _) in planners {
             let eps: Vec<&EpisodeResult> =
                 results.iter().filter(|r| r.planner == p.name()).collect();
             let stats = PlannerStats::of(p.name(), &eps);

@@ -202,3 +202,69 @@ fn inspect_refuses_a_file_that_is_not_a_policy() {
     );
     assert!(String::from_utf8_lossy(&out.stderr).contains("junk.onnx"));
 }
+
+/// Random-weight policies for the three slots: test fixtures, never shipped.
+fn fixture_policies(d: &Path) -> [String; 3] {
+    use hhma_agents::policy::{export_onnx, MlpPolicy, Role};
+    Role::ALL.map(|role| {
+        let p = d.join(format!("{role}.onnx"));
+        export_onnx(&MlpPolicy::random(role, &[16], 7), &p, &[]).unwrap();
+        p.to_string_lossy().into_owned()
+    })
+}
+
+#[test]
+fn eval_runs_the_rl_planner_end_to_end_on_fixture_policies() {
+    let d = scratch("rl");
+    let [moving, estimating, planning] = fixture_policies(&d);
+    let out = hhma(&[
+        "eval",
+        "--planner",
+        "rl",
+        "--motion",
+        "kinematic",
+        "--moving-policy",
+        &moving,
+        "--estimating-policy",
+        &estimating,
+        "--planning-policy",
+        &planning,
+        "--episodes",
+        "3",
+        "--max-time",
+        "60",
+        "--json",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let v: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    let rl = &v["planners"][0];
+    assert_eq!(rl["planner"], "rl");
+    assert_eq!(rl["episodes"], 3);
+    assert!(rl["frames_sent"].as_u64().unwrap() > 0, "{rl}");
+    assert!(stdout.contains("Our Method (`rl`)"), "{stdout}");
+}
+
+#[test]
+fn a_policy_in_the_wrong_slot_is_a_usage_error() {
+    let d = scratch("slot");
+    let [moving, estimating, planning] = fixture_policies(&d);
+    let out = hhma(&[
+        "eval",
+        "--planner",
+        "rl",
+        "--moving-policy",
+        &moving,
+        "--estimating-policy",
+        &planning,
+        "--planning-policy",
+        &estimating,
+        "--episodes",
+        "1",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert_usage_error(&out, &["planning.onnx", "estimating"]);
+}

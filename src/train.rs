@@ -1,0 +1,138 @@
+//! `hhma train moving|search`: the offline trainers of hhma-train behind the
+//! launcher, with the scenario, link preset, preset, seed and resume options.
+
+use crate::usage;
+use anyhow::Result;
+use clap::{Args, ValueEnum};
+use hhma_links::LinkConfig;
+use hhma_sim::config::Scenario;
+use hhma_train::moving::{MovingTrainConfig, Preset};
+use hhma_train::{moving, search, RunOptions};
+use std::path::{Path, PathBuf};
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum What {
+    /// The moving policy π^M (PPO, paper Sec. IV-A).
+    Moving,
+    /// π^E and π^P together (MPRL with IPPO, paper Sec. IV-D).
+    Search,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum PresetArg {
+    /// Table I's values (and the rewards as printed).
+    Paper,
+    /// What trained better here (see the model cards).
+    Default,
+}
+
+#[derive(Args)]
+pub struct TrainArgs {
+    what: What,
+    /// Scenario file: UUV bounds, sonar, regions, links.
+    #[arg(long, default_value = "configs/paper.toml")]
+    config: PathBuf,
+    /// Environment steps (default: the preset's).
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Environments stepped together (default: the preset's).
+    #[arg(long)]
+    envs: Option<usize>,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[arg(long, value_enum, default_value = "default")]
+    preset: PresetArg,
+    /// Train over a link preset: a name in configs/links/ (ideal, paper,
+    /// lossy, harsh, physical) or a TOML file (search only).
+    #[arg(long)]
+    links: Option<String>,
+    /// π^M the search runs with (search only).
+    #[arg(long, default_value = "models/moving.onnx")]
+    moving_policy: PathBuf,
+    /// Evaluation episodes after training (default: the preset's, 1000).
+    #[arg(long)]
+    eval_episodes: Option<u64>,
+    /// Continue the run in this directory (same settings, more steps).
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    /// Output directory.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+fn link_preset(name: &str) -> Result<LinkConfig> {
+    let file = if name.ends_with(".toml") {
+        PathBuf::from(name)
+    } else {
+        Path::new("configs/links").join(format!("{name}.toml"))
+    };
+    LinkConfig::from_toml_file(&file).map_err(usage)
+}
+
+pub fn run(a: TrainArgs) -> Result<()> {
+    let mut sc = Scenario::from_file(&a.config).map_err(usage)?;
+    if let Some(name) = &a.links {
+        sc.links = link_preset(name)?;
+    }
+    let preset = match a.preset {
+        PresetArg::Paper => Preset::Paper,
+        PresetArg::Default => Preset::Default,
+    };
+    let opts = RunOptions {
+        out_dir: a.out.clone(),
+        resume: a.resume.clone(),
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+    };
+    match a.what {
+        What::Moving => {
+            if a.links.is_some() {
+                return Err(usage("--links applies to `hhma train search` only: π^M is trained on one UUV, without links"));
+            }
+            let mut cfg = MovingTrainConfig::preset(preset);
+            cfg.env.limits = sc.uuv.clone();
+            cfg.seed = a.seed;
+            cfg.total_steps = a.steps.unwrap_or(cfg.total_steps);
+            cfg.ppo.n_envs = a.envs.unwrap_or(cfg.ppo.n_envs);
+            cfg.eval_episodes = a.eval_episodes.unwrap_or(cfg.eval_episodes);
+            let rep = moving::train(
+                &cfg,
+                &opts,
+                &mut hhma_train::report::progress_bar(cfg.total_steps),
+            )?;
+            println!(
+                "moving policy: reach {:.2} % of {} episodes, mean time to reach {:.1} s; {} steps in {:.0} s (rollout {:.0} steps/s, update {:.0} samples/s); wrote {}",
+                100.0 * rep.eval.success_rate,
+                rep.eval.episodes,
+                rep.eval.mean_steps_to_success.unwrap_or(f64::NAN),
+                rep.steps,
+                rep.wall_secs,
+                rep.rollout_steps_per_sec,
+                rep.update_samples_per_sec,
+                a.out.join(moving::ONNX_FILE).display()
+            );
+        }
+        What::Search => {
+            let mut cfg = search::SearchTrainConfig::preset(preset);
+            cfg.seed = a.seed;
+            cfg.total_steps = a.steps.unwrap_or(cfg.total_steps);
+            cfg.ppo.n_envs = a.envs.unwrap_or(cfg.ppo.n_envs);
+            cfg.eval_episodes = a.eval_episodes.unwrap_or(cfg.eval_episodes);
+            cfg.moving_policy = a.moving_policy.clone();
+            let rep = search::train(&sc, &cfg, &opts, &mut search::progress_bar(cfg.total_steps))?;
+            println!(
+                "search policies: success {:.2} % of {} episodes, mean search time {} s; {} steps in {:.0} s (rollout {:.0} steps/s, update {:.0} samples/s); wrote {}/{{{},{}}}",
+                100.0 * rep.eval.success_rate,
+                rep.eval.episodes,
+                rep.eval.mean_search_time.map_or("–".into(), |t| format!("{t:.2}")),
+                rep.steps,
+                rep.wall_secs,
+                rep.rollout_steps_per_sec,
+                rep.update_samples_per_sec,
+                a.out.display(),
+                search::ESTIMATING_FILE,
+                search::PLANNING_FILE
+            );
+        }
+    }
+    Ok(())
+}
