@@ -52,6 +52,7 @@ pub mod net;
 pub mod norm;
 pub mod ppo;
 pub mod report;
+pub mod search;
 
 use std::path::PathBuf;
 

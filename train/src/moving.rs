@@ -27,8 +27,11 @@ use crate::ppo::{
 };
 use crate::report::{self, load_average, read_json, sha256_file, write_json, write_text};
 use crate::{RunOptions, TrainError};
+use hhma_agents::control::{GeometricController, MovingController};
 use hhma_agents::policy::{export_onnx, MlpPolicy, Role};
+use hhma_links::msg::UuvSensors;
 use hhma_links::rng::stream;
+use hhma_sim::geom::Vec3;
 use hhma_sim::uuv::{UuvLimits, UuvState};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -226,38 +229,32 @@ pub struct MovingTrainConfig {
 impl MovingTrainConfig {
     /// The values of `preset`.
     pub fn preset(preset: Preset) -> Self {
+        // Table I's PPO values; our default changes only what measurement favoured.
+        let paper = PpoConfig {
+            n_envs: 1,
+            rollout_len: 640,
+            minibatch: 64,
+            epochs: 10,
+            lr: 1e-5,
+            lr_anneal: false,
+            gamma: 0.95,
+            gae_lambda: 0.95,
+            clip: 0.2,
+            vf_coef: 0.5,
+            ent_coef: 0.0,
+            max_grad_norm: 0.5,
+            hidden: vec![64, 64],
+            init_log_std: 0.0,
+        };
         let ppo = match preset {
-            Preset::Paper => PpoConfig {
-                n_envs: 1,
-                rollout_len: 640,
-                minibatch: 64,
-                epochs: 10,
-                lr: 1e-5,
-                lr_anneal: false,
-                gamma: 0.95,
-                gae_lambda: 0.95,
-                clip: 0.2,
-                vf_coef: 0.5,
-                ent_coef: 0.0,
-                max_grad_norm: 0.5,
-                hidden: vec![64, 64],
-                init_log_std: 0.0,
-            },
+            Preset::Paper => paper,
             Preset::Default => PpoConfig {
                 n_envs: 16,
                 rollout_len: 256,
                 minibatch: 256,
-                epochs: 10,
                 lr: 3e-4,
                 lr_anneal: true,
-                gamma: 0.95,
-                gae_lambda: 0.95,
-                clip: 0.2,
-                vf_coef: 0.5,
-                ent_coef: 0.0,
-                max_grad_norm: 0.5,
-                hidden: vec![64, 64],
-                init_log_std: 0.0,
+                ..paper
             },
         };
         MovingTrainConfig {
@@ -358,6 +355,9 @@ pub struct TrainReport {
     pub update_samples_per_sec: f64,
     /// The deterministic-policy reach evaluation.
     pub eval: EvalReport,
+    /// The geometric controller (the baselines' default) on the same episodes.
+    #[serde(default)]
+    pub geometric_eval: Option<EvalReport>,
     /// ONNX file name inside the run directory.
     pub onnx_file: String,
     /// Its sha256.
@@ -454,6 +454,7 @@ pub fn train(
     .map(|(k, v)| (k.to_string(), v));
     export_onnx(&policy, &onnx, &meta)?;
     let eval = evaluate_policy(cfg, &policy);
+    let geometric_eval = Some(evaluate_geometric(cfg));
 
     let sum = |f: fn(&IterStats) -> f64| history.iter().map(f).sum::<f64>();
     let buffer = cfg.ppo.buffer() as f64;
@@ -467,6 +468,7 @@ pub fn train(
         update_samples_per_sec: buffer * cfg.ppo.epochs as f64 * history.len() as f64
             / sum(|h| h.update_secs),
         eval,
+        geometric_eval,
         onnx_file: ONNX_FILE.into(),
         onnx_sha256: sha256_file(&onnx)?,
         load_average: [load_start, load_average()],
@@ -476,7 +478,20 @@ pub fn train(
     write_json(&out.join("card.json"), &rep)?;
     write_text(&out.join("card.md"), &card_md(&rep))?;
     write_text(&out.join("curves.csv"), &report::curves_csv(&history))?;
-    report::plot_curves(&out.join("curves.png"), "moving policy π^M (PPO)", &history)?;
+    let pts = |f: fn(&IterStats) -> Option<f64>| -> Vec<(f64, f64)> {
+        history
+            .iter()
+            .filter_map(|h| f(h).map(|v| (h.steps as f64, v)))
+            .collect()
+    };
+    report::plot_curves(
+        &out.join("curves.png"),
+        "moving policy π^M (PPO)",
+        &[
+            ("episode return", pts(|h| h.mean_return)),
+            ("reach rate", pts(|h| h.success_rate)),
+        ],
+    )?;
     Ok(rep)
 }
 
@@ -495,7 +510,8 @@ fn card_md(r: &TrainReport) -> String {
          ## Evaluation ({} episodes, deterministic policy)\n\n\
          - reach rate (d < {} m within {} steps): {:.2} %\n\
          - mean time to reach: {} s\n\
-         - mean return: {:.2}\n\n\
+         - mean return: {:.2}\n\
+         - geometric controller on the same episodes: reach {} %, mean time to reach {} s\n\n\
          ## Hyperparameters\n\n```json\n{}\n```\n",
         r.onnx_file,
         r.onnx_sha256,
@@ -517,6 +533,11 @@ fn card_md(r: &TrainReport) -> String {
         100.0 * r.eval.success_rate,
         opt(r.eval.mean_steps_to_success),
         r.eval.mean_return,
+        opt(r.geometric_eval.as_ref().map(|g| 100.0 * g.success_rate)),
+        opt(r
+            .geometric_eval
+            .as_ref()
+            .and_then(|g| g.mean_steps_to_success)),
         serde_json::to_string_pretty(c).unwrap_or_default()
     )
 }
@@ -525,6 +546,32 @@ fn card_md(r: &TrainReport) -> String {
 /// seeded episodes (reach = d < 1 m within the step cap).
 pub fn evaluate_policy(cfg: &MovingTrainConfig, policy: &MlpPolicy) -> EvalReport {
     evaluate(|obs| policy.forward(obs), cfg.eval_envs())
+}
+
+/// The same reach evaluation for the deterministic [`GeometricController`]
+/// (the controller the baselines drive with), for the card's comparison.
+pub fn evaluate_geometric(cfg: &MovingTrainConfig) -> EvalReport {
+    let mut c = GeometricController {
+        limits: cfg.env.limits.clone(),
+        dt: DT,
+    };
+    evaluate(
+        |obs| {
+            obs.chunks_exact(Role::Moving.obs_dim())
+                .flat_map(|row| {
+                    let f = |k: usize| row[k] as f64;
+                    let s = UuvSensors {
+                        pose: std::array::from_fn(f),
+                        vel: std::array::from_fn(|k| f(5 + k)),
+                        kappa: [0.0; 4],
+                    };
+                    let mtp = Vec3::new(f(0) + f(10), f(1) + f(11), f(2) + f(12));
+                    c.accel(&s, &mtp, 0.0).map(|a| a as f32)
+                })
+                .collect()
+        },
+        cfg.eval_envs(),
+    )
 }
 
 #[cfg(test)]

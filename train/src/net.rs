@@ -95,18 +95,20 @@ pub struct ActorCritic {
 }
 
 impl ActorCritic {
-    /// Fresh networks with `hidden` layers for both actor and critic.
+    /// Fresh networks with `hidden` layers for both actor and critic; the
+    /// critic's input may differ from the actor's (a centralised critic).
     pub fn new(
         obs_dim: usize,
+        critic_dim: usize,
         act_dim: usize,
         hidden: &[usize],
         init_log_std: f64,
         rng: &mut ChaCha8Rng,
     ) -> Result<Self> {
-        let sizes = |out| [&[obs_dim][..], hidden, &[out]].concat();
+        let sizes = |input, out| [&[input][..], hidden, &[out]].concat();
         Ok(ActorCritic {
-            actor: Mlp::new(&sizes(act_dim), 0.01, rng)?,
-            critic: Mlp::new(&sizes(1), 1.0, rng)?,
+            actor: Mlp::new(&sizes(obs_dim, act_dim), 0.01, rng)?,
+            critic: Mlp::new(&sizes(critic_dim, 1), 1.0, rng)?,
             log_std: Var::from_tensor(&Tensor::full(init_log_std as f32, act_dim, &Device::Cpu)?)?,
         })
     }

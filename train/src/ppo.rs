@@ -39,7 +39,7 @@ use serde::{de::DeserializeOwned, Deserialize, Serialize};
 use std::time::Instant;
 
 /// ½·ln(2π), the Gaussian log-density constant per dimension.
-const HALF_LN_2PI: f64 = 0.918_938_533_204_672_8;
+pub(crate) const HALF_LN_2PI: f64 = 0.918_938_533_204_672_8;
 
 /// What one environment step reports back to the trainer.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -216,18 +216,18 @@ struct Rollout {
     last_value: Vec<f32>,
 }
 
-fn tensor(values: &[f32], rows: usize) -> Result<Tensor> {
+pub(crate) fn tensor(values: &[f32], rows: usize) -> Result<Tensor> {
     Tensor::from_slice(values, (rows, values.len() / rows), &Device::Cpu)
 }
 
-fn rows(t: &Tensor) -> Result<Vec<f32>> {
+pub(crate) fn rows(t: &Tensor) -> Result<Vec<f32>> {
     t.flatten_all()?.to_vec1()
 }
 
 /// The deployment squash `low + (tanh(z) + 1) · (high − low)/2`, written with
 /// the same f32 operations in the same order as
 /// [`MlpPolicy::forward`](hhma_agents::policy::MlpPolicy::forward).
-fn squash(z: f32, low: f32, high: f32) -> f32 {
+pub(crate) fn squash(z: f32, low: f32, high: f32) -> f32 {
     low + (z.tanh() + 1.0) * (0.5 * (high - low))
 }
 
@@ -246,6 +246,7 @@ impl<E: Env> Trainer<E> {
         let err = |e: candle_core::Error| e.to_string();
         let mut init = stream(seed, "train.ppo.init", 0);
         let net = ActorCritic::new(
+            E::OBS_DIM,
             E::OBS_DIM,
             E::ACT_DIM,
             &cfg.hidden,
@@ -398,134 +399,32 @@ impl<E: Env> Trainer<E> {
         Ok(r)
     }
 
-    /// GAE(λ): (advantages, returns), row order of the buffer.
-    fn advantages(&self, r: &Rollout) -> (Vec<f32>, Vec<f32>) {
-        let (n, len) = (self.cfg.n_envs, self.cfg.rollout_len);
-        let (g, lam) = (self.cfg.gamma, self.cfg.gae_lambda);
-        let mut adv = vec![0.0f32; n * len];
-        for e in 0..n {
-            let mut gae = 0.0f64;
-            for t in (0..len).rev() {
-                let i = t * n + e;
-                let next_v = if t + 1 == len {
-                    r.last_value[e]
-                } else {
-                    r.value[i + n]
-                } as f64;
-                let cont = if r.done[i] { 0.0 } else { 1.0 };
-                let delta = r.reward[i] + g * next_v * cont - r.value[i] as f64;
-                gae = delta + g * lam * cont * gae;
-                adv[i] = gae as f32;
-            }
-        }
-        let ret = adv.iter().zip(&r.value).map(|(a, v)| a + v).collect();
-        (adv, ret)
-    }
-
     fn update(&mut self, r: &Rollout, stats: &mut IterStats) -> Result<()> {
-        let big_n = self.cfg.buffer();
-        let (adv, ret) = self.advantages(r);
+        let (adv, ret) = gae(
+            &r.reward,
+            &r.value,
+            &r.done,
+            &r.last_value,
+            self.cfg.gamma,
+            self.cfg.gae_lambda,
+        );
         let obs = self.normalised(&r.obs)?;
-        let z = tensor(&r.z, big_n)?;
-        let old_logp = Tensor::from_slice(&r.logp, big_n, &Device::Cpu)?;
-        let adv = Tensor::from_vec(adv, big_n, &Device::Cpu)?;
-        let ret = Tensor::from_vec(ret, big_n, &Device::Cpu)?;
-        let mut idx: Vec<u32> = (0..big_n as u32).collect();
-        let (mut pl, mut vl, mut kl, mut batches) = (0.0, 0.0, 0.0, 0.0);
-        for _ in 0..self.cfg.epochs {
-            // Fisher–Yates from the shuffle stream.
-            for i in (1..big_n).rev() {
-                idx.swap(i, self.shuffle.random_range(0..=i));
-            }
-            for chunk in idx.chunks(self.cfg.minibatch) {
-                let sel = Tensor::from_slice(chunk, chunk.len(), &Device::Cpu)?;
-                let gather = |t: &Tensor| t.index_select(&sel, 0);
-                let (p, v, k) = self.minibatch_step(
-                    &gather(&obs)?,
-                    &gather(&z)?,
-                    &gather(&old_logp)?,
-                    &gather(&adv)?,
-                    &gather(&ret)?,
-                )?;
-                pl += p;
-                vl += v;
-                kl += k;
-                batches += 1.0;
-            }
-        }
-        stats.policy_loss = pl / batches;
-        stats.value_loss = vl / batches;
-        stats.approx_kl = kl / batches;
-        let log_std_sum = self.net.log_std.sum_all()?.to_scalar::<f32>()? as f64;
-        stats.entropy = log_std_sum + E::ACT_DIM as f64 * (0.5 + HALF_LN_2PI);
-        Ok(())
-    }
-
-    /// One gradient step; returns (surrogate loss, value loss, approx KL).
-    fn minibatch_step(
-        &mut self,
-        obs: &Tensor,
-        z: &Tensor,
-        old_logp: &Tensor,
-        adv: &Tensor,
-        ret: &Tensor,
-    ) -> Result<(f64, f64, f64)> {
-        let m = adv.dims1()? as f64;
-        let adv_mean = adv.mean_all()?;
-        let adv_std = (adv
-            .broadcast_sub(&adv_mean)?
-            .sqr()?
-            .sum_all()?
-            .to_scalar::<f32>()? as f64
-            / m)
-            .sqrt();
-        let adv = adv
-            .broadcast_sub(&adv_mean)?
-            .affine(1.0 / (adv_std + 1e-8), 0.0)?;
-
-        let log_std = self.net.log_std.as_tensor();
-        let mu = self.net.actor.forward(obs)?;
-        let diff = (z - mu)?.broadcast_div(&log_std.exp()?)?;
-        let logp = diff
-            .sqr()?
-            .affine(-0.5, -HALF_LN_2PI)?
-            .broadcast_sub(log_std)?
-            .sum(1)?;
-        let log_ratio = (&logp - old_logp)?;
-        let ratio = log_ratio.exp()?;
-        let c = self.cfg.clip;
-        let surr = ratio
-            .mul(&adv)?
-            .minimum(&ratio.clamp(1.0 - c, 1.0 + c)?.mul(&adv)?)?;
-        let policy_loss = surr.mean_all()?.neg()?;
-        let v = self.net.critic.forward(obs)?.squeeze(1)?;
-        let value_loss = (v - ret)?.sqr()?.mean_all()?;
-        let entropy = log_std.sum_all()?;
-        let loss = ((&policy_loss + value_loss.affine(self.cfg.vf_coef, 0.0)?)?
-            - entropy.affine(self.cfg.ent_coef, 0.0)?)?;
-
-        let grads = loss.backward()?;
-        let vars = self.net.vars();
-        let mut g: Vec<Tensor> = vars
-            .iter()
-            .map(|v| grads.get(v).cloned().map_or_else(|| v.zeros_like(), Ok))
-            .collect::<Result<_>>()?;
-        let mut sq = 0.0f64;
-        for t in &g {
-            sq += t.sqr()?.sum_all()?.to_scalar::<f32>()? as f64;
-        }
-        let norm = sq.sqrt();
-        if norm > self.cfg.max_grad_norm {
-            let s = self.cfg.max_grad_norm / (norm + 1e-6);
-            g = g.iter().map(|t| t.affine(s, 0.0)).collect::<Result<_>>()?;
-        }
-        self.adam.step(&vars, &g)?;
-        // Approximate KL(old‖new) with the low-variance estimator (r − 1) − log r.
-        let kl = ((&ratio - 1.0)? - &log_ratio)?
-            .mean_all()?
-            .to_scalar::<f32>()? as f64;
-        let scalar = |t: &Tensor| t.to_scalar::<f32>().map(f64::from);
-        Ok((scalar(&policy_loss)?, scalar(&value_loss)?, kl))
+        let samples = Samples {
+            actor_obs: &obs,
+            critic_obs: &obs,
+            z: &r.z,
+            logp: &r.logp,
+            adv,
+            ret,
+        };
+        update(
+            &self.net,
+            &mut self.adam,
+            &self.cfg,
+            &mut self.shuffle,
+            &samples,
+            stats,
+        )
     }
 
     /// Everything needed to continue this run exactly.
@@ -572,6 +471,172 @@ impl<E: Env> Trainer<E> {
             .map(|(i, &z)| squash(z, low[i % ad], high[i % ad]))
             .collect())
     }
+}
+
+/// GAE(λ) over a buffer of `last_value.len()` environments in `[t][env]`
+/// order: (advantages, returns) in the same order. A done step does not
+/// bootstrap; the last step of each environment bootstraps with `last_value`.
+pub(crate) fn gae(
+    reward: &[f64],
+    value: &[f32],
+    done: &[bool],
+    last_value: &[f32],
+    gamma: f64,
+    lambda: f64,
+) -> (Vec<f32>, Vec<f32>) {
+    let n = last_value.len();
+    let len = reward.len() / n;
+    let mut adv = vec![0.0f32; n * len];
+    for e in 0..n {
+        let mut acc = 0.0f64;
+        for t in (0..len).rev() {
+            let i = t * n + e;
+            let next_v = if t + 1 == len {
+                last_value[e]
+            } else {
+                value[i + n]
+            } as f64;
+            let cont = if done[i] { 0.0 } else { 1.0 };
+            let delta = reward[i] + gamma * next_v * cont - value[i] as f64;
+            acc = delta + gamma * lambda * cont * acc;
+            adv[i] = acc as f32;
+        }
+    }
+    let ret = adv.iter().zip(value).map(|(a, v)| a + v).collect();
+    (adv, ret)
+}
+
+/// One rollout's samples for an update: normalised actor and critic inputs
+/// (they differ for a centralised critic), pre-squash actions, their
+/// log-probabilities, advantages and returns, all in buffer order.
+pub(crate) struct Samples<'a> {
+    pub actor_obs: &'a Tensor,
+    pub critic_obs: &'a Tensor,
+    pub z: &'a [f32],
+    pub logp: &'a [f32],
+    pub adv: Vec<f32>,
+    pub ret: Vec<f32>,
+}
+
+/// `cfg.epochs` passes of shuffled minibatch PPO steps over `s`; fills the
+/// loss, KL and entropy figures of `stats`.
+pub(crate) fn update(
+    net: &ActorCritic,
+    adam: &mut Adam,
+    cfg: &PpoConfig,
+    shuffle: &mut ChaCha8Rng,
+    s: &Samples,
+    stats: &mut IterStats,
+) -> Result<()> {
+    let big_n = s.adv.len();
+    let z = tensor(s.z, big_n)?;
+    let old_logp = Tensor::from_slice(s.logp, big_n, &Device::Cpu)?;
+    let adv = Tensor::from_slice(&s.adv, big_n, &Device::Cpu)?;
+    let ret = Tensor::from_slice(&s.ret, big_n, &Device::Cpu)?;
+    let mut idx: Vec<u32> = (0..big_n as u32).collect();
+    let (mut pl, mut vl, mut kl, mut batches) = (0.0, 0.0, 0.0, 0.0);
+    for _ in 0..cfg.epochs {
+        // Fisher–Yates from the shuffle stream.
+        for i in (1..big_n).rev() {
+            idx.swap(i, shuffle.random_range(0..=i));
+        }
+        for chunk in idx.chunks(cfg.minibatch) {
+            let sel = Tensor::from_slice(chunk, chunk.len(), &Device::Cpu)?;
+            let gather = |t: &Tensor| t.index_select(&sel, 0);
+            let (p, v, k) = minibatch_step(
+                net,
+                adam,
+                cfg,
+                &gather(s.actor_obs)?,
+                &gather(s.critic_obs)?,
+                &gather(&z)?,
+                &gather(&old_logp)?,
+                &gather(&adv)?,
+                &gather(&ret)?,
+            )?;
+            pl += p;
+            vl += v;
+            kl += k;
+            batches += 1.0;
+        }
+    }
+    stats.policy_loss = pl / batches;
+    stats.value_loss = vl / batches;
+    stats.approx_kl = kl / batches;
+    let log_std_sum = net.log_std.sum_all()?.to_scalar::<f32>()? as f64;
+    stats.entropy = log_std_sum + net.log_std.dims1()? as f64 * (0.5 + HALF_LN_2PI);
+    Ok(())
+}
+
+/// One gradient step; returns (surrogate loss, value loss, approx KL).
+#[allow(clippy::too_many_arguments)]
+fn minibatch_step(
+    net: &ActorCritic,
+    adam: &mut Adam,
+    cfg: &PpoConfig,
+    actor_obs: &Tensor,
+    critic_obs: &Tensor,
+    z: &Tensor,
+    old_logp: &Tensor,
+    adv: &Tensor,
+    ret: &Tensor,
+) -> Result<(f64, f64, f64)> {
+    let m = adv.dims1()? as f64;
+    let adv_mean = adv.mean_all()?;
+    let adv_std = (adv
+        .broadcast_sub(&adv_mean)?
+        .sqr()?
+        .sum_all()?
+        .to_scalar::<f32>()? as f64
+        / m)
+        .sqrt();
+    let adv = adv
+        .broadcast_sub(&adv_mean)?
+        .affine(1.0 / (adv_std + 1e-8), 0.0)?;
+
+    let log_std = net.log_std.as_tensor();
+    let mu = net.actor.forward(actor_obs)?;
+    let diff = (z - mu)?.broadcast_div(&log_std.exp()?)?;
+    let logp = diff
+        .sqr()?
+        .affine(-0.5, -HALF_LN_2PI)?
+        .broadcast_sub(log_std)?
+        .sum(1)?;
+    let log_ratio = (&logp - old_logp)?;
+    let ratio = log_ratio.exp()?;
+    let c = cfg.clip;
+    let surr = ratio
+        .mul(&adv)?
+        .minimum(&ratio.clamp(1.0 - c, 1.0 + c)?.mul(&adv)?)?;
+    let policy_loss = surr.mean_all()?.neg()?;
+    let v = net.critic.forward(critic_obs)?.squeeze(1)?;
+    let value_loss = (v - ret)?.sqr()?.mean_all()?;
+    let entropy = log_std.sum_all()?;
+    let loss = ((&policy_loss + value_loss.affine(cfg.vf_coef, 0.0)?)?
+        - entropy.affine(cfg.ent_coef, 0.0)?)?;
+
+    let grads = loss.backward()?;
+    let vars = net.vars();
+    let mut g: Vec<Tensor> = vars
+        .iter()
+        .map(|v| grads.get(v).cloned().map_or_else(|| v.zeros_like(), Ok))
+        .collect::<Result<_>>()?;
+    let mut sq = 0.0f64;
+    for t in &g {
+        sq += t.sqr()?.sum_all()?.to_scalar::<f32>()? as f64;
+    }
+    let norm = sq.sqrt();
+    if norm > cfg.max_grad_norm {
+        let s = cfg.max_grad_norm / (norm + 1e-6);
+        g = g.iter().map(|t| t.affine(s, 0.0)).collect::<Result<_>>()?;
+    }
+    adam.step(&vars, &g)?;
+    // Approximate KL(old‖new) with the low-variance estimator (r − 1) − log r.
+    let kl = ((&ratio - 1.0)? - &log_ratio)?
+        .mean_all()?
+        .to_scalar::<f32>()? as f64;
+    let scalar = |t: &Tensor| t.to_scalar::<f32>().map(f64::from);
+    Ok((scalar(&policy_loss)?, scalar(&value_loss)?, kl))
 }
 
 impl<E: Env> Checkpoint<E> {

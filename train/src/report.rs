@@ -90,34 +90,31 @@ pub fn curves_csv(history: &[IterStats]) -> String {
     s
 }
 
-/// Picks one curve's value out of an iteration's figures.
-type Metric = fn(&IterStats) -> Option<f64>;
-
-/// `curves.png`: episode return (top) and reach rate (bottom) of the training
-/// rollouts against environment steps.
-pub fn plot_curves(path: &Path, title: &str, history: &[IterStats]) -> Result<(), TrainError> {
+/// `curves.png`: one panel per named series of (environment steps, value)
+/// points, stacked, like the paper's Fig. 7.
+pub fn plot_curves(
+    path: &Path,
+    title: &str,
+    series: &[(&str, Vec<(f64, f64)>)],
+) -> Result<(), TrainError> {
     let plot_err = |e: String| TrainError::Plot {
         path: path.to_path_buf(),
         message: e,
     };
     // Registering twice (a second run in one process) is harmless.
     let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
-    let root = BitMapBackend::new(path, (900, 700)).into_drawing_area();
+    let root =
+        BitMapBackend::new(path, (900, 350 * series.len().max(1) as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_err(e.to_string()))?;
     let root = root
         .titled(title, ("sans-serif", 22))
         .map_err(|e| plot_err(e.to_string()))?;
-    let panels = root.split_evenly((2, 1));
-    let max_steps = history.last().map_or(1, |h| h.steps.max(1)) as f64;
-    let series: [(&str, Metric); 2] = [
-        ("episode return", |h| h.mean_return),
-        ("reach rate", |h| h.success_rate),
-    ];
-    for (panel, (label, get)) in panels.iter().zip(series) {
-        let pts: Vec<(f64, f64)> = history
-            .iter()
-            .filter_map(|h| get(h).map(|v| (h.steps as f64, v)))
-            .collect();
+    let panels = root.split_evenly((series.len().max(1), 1));
+    let max_steps = series
+        .iter()
+        .flat_map(|(_, pts)| pts.iter().map(|p| p.0))
+        .fold(1.0, f64::max);
+    for (panel, (label, pts)) in panels.iter().zip(series) {
         let (lo, hi) = pts
             .iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
@@ -138,20 +135,19 @@ pub fn plot_curves(path: &Path, title: &str, history: &[IterStats]) -> Result<()
         chart
             .configure_mesh()
             .x_desc("environment steps")
-            .y_desc(label)
+            .y_desc(*label)
             .label_style(("sans-serif", 14))
             .draw()
             .map_err(|e| plot_err(e.to_string()))?;
         chart
-            .draw_series(LineSeries::new(pts, &BLUE))
+            .draw_series(LineSeries::new(pts.iter().copied(), &BLUE))
             .map_err(|e| plot_err(e.to_string()))?;
     }
     root.present().map_err(|e| plot_err(e.to_string()))
 }
 
-/// A progress callback drawing an indicatif bar over `total_steps`, with the
-/// latest rollout return and reach rate in its message.
-pub fn progress_bar(total_steps: u64) -> impl FnMut(&IterStats) {
+/// An indicatif bar over `total_steps` environment steps.
+pub fn steps_bar(total_steps: u64) -> indicatif::ProgressBar {
     let bar = indicatif::ProgressBar::new(total_steps);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -159,18 +155,34 @@ pub fn progress_bar(total_steps: u64) -> impl FnMut(&IterStats) {
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
+    bar
+}
+
+/// Moves `bar` to `steps` with `message`, finishing it at the end.
+pub fn advance(bar: &indicatif::ProgressBar, steps: u64, message: String) {
+    let total = bar.length().unwrap_or(steps);
+    bar.set_position(steps.min(total));
+    bar.set_message(message);
+    if steps >= total {
+        bar.finish();
+    }
+}
+
+/// One figure for a progress message: `–` when no episode ended.
+pub fn figure(v: Option<f64>, scale: f64) -> String {
+    v.map_or("–".to_string(), |v| format!("{:.1}", v * scale))
+}
+
+/// A progress callback drawing a bar over `total_steps`, with the latest
+/// rollout return and reach rate in its message.
+pub fn progress_bar(total_steps: u64) -> impl FnMut(&IterStats) {
+    let bar = steps_bar(total_steps);
     move |s: &IterStats| {
-        bar.set_position(s.steps.min(total_steps));
-        let f = |v: Option<f64>, scale: f64| {
-            v.map_or("–".to_string(), |v| format!("{:.1}", v * scale))
-        };
-        bar.set_message(format!(
+        let msg = format!(
             "return {}  reach {} %",
-            f(s.mean_return, 1.0),
-            f(s.success_rate, 100.0)
-        ));
-        if s.steps >= total_steps {
-            bar.finish();
-        }
+            figure(s.mean_return, 1.0),
+            figure(s.success_rate, 100.0)
+        );
+        advance(&bar, s.steps, msg);
     }
 }
