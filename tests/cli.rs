@@ -268,3 +268,68 @@ fn a_policy_in_the_wrong_slot_is_a_usage_error() {
     ]);
     assert_usage_error(&out, &["planning.onnx", "estimating"]);
 }
+
+#[test]
+fn short_training_runs_write_policies_that_inspect_accepts_and_repeat_bit_for_bit() {
+    let d = scratch("train");
+    let dir = |name: &str| d.join(name).to_string_lossy().into_owned();
+    let moving = [
+        "train",
+        "moving",
+        "--steps",
+        "2048",
+        "--envs",
+        "2",
+        "--eval-episodes",
+        "5",
+    ];
+    assert_ok(&hhma(&[&moving[..], &["--out", &dir("m")]].concat()));
+    let moving_onnx = d.join("m/moving.onnx");
+    for f in ["card.json", "card.md", "curves.csv", "curves.png"] {
+        assert!(d.join("m").join(f).is_file(), "{f}");
+    }
+    assert_ok(&hhma(&["inspect", moving_onnx.to_str().unwrap()]));
+    let search = |out: &str| {
+        hhma(&[
+            "train",
+            "search",
+            "--steps",
+            "2048",
+            "--envs",
+            "2",
+            "--eval-episodes",
+            "2",
+            "--links",
+            "lossy",
+            "--moving-policy",
+            moving_onnx.to_str().unwrap(),
+            "--out",
+            &dir(out),
+        ])
+    };
+    for out in ["s1", "s2"] {
+        assert_ok(&search(out));
+    }
+    for f in ["estimating.onnx", "planning.onnx"] {
+        let a = std::fs::read(d.join("s1").join(f)).unwrap();
+        assert_eq!(a, std::fs::read(d.join("s2").join(f)).unwrap(), "{f}");
+        assert_ok(&hhma(&["inspect", d.join("s1").join(f).to_str().unwrap()]));
+    }
+    let card: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("s1/card.json")).unwrap()).unwrap();
+    assert_eq!(card["eval"]["episodes"], 2);
+}
+
+#[test]
+fn training_with_an_unknown_link_preset_is_a_usage_error() {
+    let d = scratch("links");
+    let out = hhma(&[
+        "train",
+        "search",
+        "--links",
+        "nowhere",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert_usage_error(&out, &["nowhere.toml"]);
+}

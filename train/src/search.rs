@@ -773,8 +773,9 @@ pub fn train(
             sc.formations.len()
         )));
     }
-    let mut sc = sc.clone();
-    sc.mission.motion = Motion::Kinematic;
+    let mut eval_sc = sc.clone();
+    eval_sc.mission.motion = Motion::Kinematic;
+    let mut sc = eval_sc.clone();
     sc.mission.max_time = cfg.episode_time;
     let out = &opts.out_dir;
     std::fs::create_dir_all(out).map_err(|source| TrainError::Io {
@@ -907,8 +908,6 @@ pub fn train(
     };
     export_onnx(&est.policy()?, &files.estimating, &meta(PLANNING_FILE))?;
     export_onnx(&plan.policy()?, &files.planning, &meta(ESTIMATING_FILE))?;
-    let mut eval_sc = sc.clone();
-    eval_sc.mission.max_time = Scenario::default().mission.max_time.max(cfg.episode_time);
     let eval = evaluate(&eval_sc, &files, cfg.eval_episodes, cfg.eval_seed)?;
     let sum = |f: fn(&SearchIterStats) -> f64| history.iter().map(f).sum::<f64>();
     let iters = history.len() as f64;
