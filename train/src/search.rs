@@ -34,7 +34,9 @@
 //!   Eq. 15b measures the distance to the true target (`approach_truth`),
 //!   R3^P is off (a per-tick bonus near the goal pays for not finishing),
 //!   π^P gets `first_detection_bonus` once when the target first enters a
-//!   sonar sector, and both get `found_bonus` at success.
+//!   sonar sector and `coverage_bonus` for sweeping the target region (a
+//!   10×10×10 grid of cells, each paid once per episode when it first enters
+//!   a sonar sector), and both get `found_bonus` at success.
 //! - Episodes end at mission success (terminal: no bootstrap) or at
 //!   `episode_time` (truncated: bootstrapped); `found_bonus` is added to both
 //!   policies' reward of the step that led to success.
@@ -89,7 +91,14 @@ pub struct SearchRewards {
     /// Added to π^P's reward once per episode, on the first step after which
     /// a UUV's sonar sector contains the target.
     pub first_detection_bonus: f64,
+    /// π^P's reward for sweeping the target region with the sonars: this
+    /// times the fraction of the region's cells that entered a sonar sector
+    /// for the first time this episode.
+    pub coverage_bonus: f64,
 }
+
+/// Cells per axis of the target-region grid the coverage reward counts.
+const COVERAGE_CELLS: usize = 10;
 
 /// One MPRL run's settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -141,6 +150,7 @@ impl SearchTrainConfig {
             found_bonus: 0.0,
             approach_truth: false,
             first_detection_bonus: 0.0,
+            coverage_bonus: 0.0,
         };
         let (ppo, rewards, episode_time) = match preset {
             Preset::Paper => (paper, paper_rewards, 640.0),
@@ -153,7 +163,7 @@ impl SearchTrainConfig {
                     lr: 3e-4,
                     lr_anneal: true,
                     gamma: 0.99,
-                    init_log_std: -0.5,
+                    init_log_std: -1.0,
                     ..paper
                 },
                 SearchRewards {
@@ -162,6 +172,7 @@ impl SearchTrainConfig {
                     found_bonus: 20.0,
                     approach_truth: true,
                     first_detection_bonus: 5.0,
+                    coverage_bonus: 20.0,
                     ..paper_rewards
                 },
                 300.0,
@@ -280,6 +291,37 @@ fn with_estimate(mut x: Vec<f32>, estimate: [f64; 4]) -> Vec<f32> {
     x
 }
 
+/// The centres of the target region's coverage cells.
+fn coverage_cells(sc: &Scenario) -> Vec<Vec3> {
+    let (lo, hi) = sc.target_box();
+    let n = COVERAGE_CELLS;
+    let step = (hi - lo) / n as f64;
+    let mut cells = Vec::with_capacity(n * n * n);
+    for i in 0..n {
+        for j in 0..n {
+            for k in 0..n {
+                let f = |c: usize| c as f64 + 0.5;
+                cells.push(lo + Vec3::new(f(i) * step.x, f(j) * step.y, f(k) * step.z));
+            }
+        }
+    }
+    cells
+}
+
+/// Marks the cells inside any UUV's sonar sector; returns how many were new.
+fn cover(world: &World, cells: &[Vec3], covered: &mut [bool]) -> usize {
+    let sonar = &world.scenario().sonar;
+    let snap = world.snapshot();
+    let mut new = 0;
+    for (cell, seen) in cells.iter().zip(covered.iter_mut()) {
+        if !*seen && snap.uuvs.iter().any(|u| in_sector(sonar, &polar(sonar, u, cell))) {
+            *seen = true;
+            new += 1;
+        }
+    }
+    new
+}
+
 /// Whether any UUV's sonar sector holds the target (noise-free).
 fn target_in_view(world: &World) -> bool {
     let sonar = &world.scenario().sonar;
@@ -385,6 +427,8 @@ struct SearchEnv {
     ret: (f64, f64),
     /// A UUV has had the target in its sonar sector this episode.
     seen: bool,
+    /// Target-region cells swept by a sonar this episode.
+    covered: Vec<bool>,
 }
 
 /// What every environment shares.
@@ -393,6 +437,8 @@ struct Shared<'a> {
     cfg: &'a SearchTrainConfig,
     net_e: &'a Arc<RwLock<SamplerNet>>,
     net_p: &'a Arc<RwLock<SamplerNet>>,
+    /// The coverage grid's cell centres.
+    cells: Vec<Vec3>,
 }
 
 impl SearchEnv {
@@ -409,6 +455,7 @@ impl SearchEnv {
             log_p,
             ret: (0.0, 0.0),
             seen: false,
+            covered: vec![false; COVERAGE_CELLS.pow(3)],
         }
     }
 
@@ -482,6 +529,10 @@ impl SearchEnv {
                 self.seen = true;
                 r_p += sh.cfg.rewards.first_detection_bonus;
             }
+            if sh.cfg.rewards.coverage_bonus > 0.0 {
+                let new = cover(self.mission.world(), &sh.cells, &mut self.covered);
+                r_p += sh.cfg.rewards.coverage_bonus * new as f64 / sh.cells.len() as f64;
+            }
             r.e.push(rec_e, before.clone(), r_e);
             r.p.push(rec_p, with_estimate(before, estimate), r_p);
             r.done.push(false);
@@ -520,6 +571,7 @@ impl SearchEnv {
         });
         self.ret = (0.0, 0.0);
         self.seen = false;
+        self.covered.iter_mut().for_each(|c| *c = false);
         self.episode += 1;
         self.mission = Self::mission(
             self.index,
@@ -810,6 +862,7 @@ pub fn train(
         cfg,
         net_e: &net_e,
         net_p: &net_p,
+        cells: coverage_cells(&sc),
     };
     let mut envs: Vec<SearchEnv> = (0..cfg.ppo.n_envs as u64)
         .map(|e| {
