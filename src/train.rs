@@ -81,7 +81,11 @@ pub fn run(a: TrainArgs) -> Result<()> {
     let opts = RunOptions {
         out_dir: a.out.clone(),
         resume: a.resume.clone(),
-        command: std::env::args().collect::<Vec<_>>().join(" "),
+        // As a user would retype it, whatever path the binary was started from.
+        command: std::iter::once("hhma".to_string())
+            .chain(std::env::args().skip(1))
+            .collect::<Vec<_>>()
+            .join(" "),
     };
     match a.what {
         What::Moving => {

@@ -487,15 +487,11 @@ pub(crate) fn gae(
     let n = last_value.len();
     let len = reward.len() / n;
     let mut adv = vec![0.0f32; n * len];
-    for e in 0..n {
+    for (e, &last) in last_value.iter().enumerate() {
         let mut acc = 0.0f64;
         for t in (0..len).rev() {
             let i = t * n + e;
-            let next_v = if t + 1 == len {
-                last_value[e]
-            } else {
-                value[i + n]
-            } as f64;
+            let next_v = if t + 1 == len { last } else { value[i + n] } as f64;
             let cont = if done[i] { 0.0 } else { 1.0 };
             let delta = reward[i] + gamma * next_v * cont - value[i] as f64;
             acc = delta + gamma * lambda * cont * acc;
