@@ -108,10 +108,10 @@ pub fn run(a: TrainArgs) -> Result<()> {
                 100.0 * rep.eval.success_rate,
                 rep.eval.episodes,
                 rep.eval.mean_steps_to_success.unwrap_or(f64::NAN),
-                rep.steps,
-                rep.wall_secs,
-                rep.rollout_steps_per_sec,
-                rep.update_samples_per_sec,
+                rep.run.steps,
+                rep.run.wall_secs,
+                rep.run.rollout_steps_per_sec,
+                rep.run.update_samples_per_sec,
                 a.out.join(moving::ONNX_FILE).display()
             );
         }
@@ -128,10 +128,10 @@ pub fn run(a: TrainArgs) -> Result<()> {
                 100.0 * rep.eval.success_rate,
                 rep.eval.episodes,
                 rep.eval.mean_search_time.map_or("–".into(), |t| format!("{t:.2}")),
-                rep.steps,
-                rep.wall_secs,
-                rep.rollout_steps_per_sec,
-                rep.update_samples_per_sec,
+                rep.run.steps,
+                rep.run.wall_secs,
+                rep.run.rollout_steps_per_sec,
+                rep.run.update_samples_per_sec,
                 a.out.display(),
                 search::ESTIMATING_FILE,
                 search::PLANNING_FILE

@@ -1,8 +1,8 @@
 //! hhma-train: offline training of the policies the vehicles deploy as ONNX
 //! files (design.md, "Policies are files with a contract").
 //!
-//! Now: PPO ([`ppo`]) and the moving policy π^M ([`moving`], paper Sec. IV-A).
-//! Later: MPRL (IPPO with centralised critics) for estimating + planning.
+//! PPO ([`ppo`]), the moving policy π^M ([`moving`], paper Sec. IV-A) and
+//! MPRL (IPPO with centralised critics) for estimating + planning ([`search`]).
 //!
 //! # Entry point for the CLI
 //! ```no_run
@@ -34,7 +34,8 @@
 //! candle it is.
 //!
 //! # The moving policy of record (`train/runs/moving/`)
-//! `cargo run --release -p hhma-train --example train_moving -- --out train/runs/moving --steps 3000000 --seed 1`
+//! `hhma train moving --steps 3000000 --seed 1 --out train/runs/moving` (first run through
+//! the since-removed `train_moving` example, the same library call)
 //! (default preset; run with `nice -n 10` beside three other engineers' builds,
 //! load average 7–9 on 2 cores): 3 002 368 steps in 733 iterations, 662 s wall;
 //! rollout 33 k steps/s, update 53 k samples/s. Deterministic policy on the

@@ -25,7 +25,7 @@
 use crate::ppo::{
     evaluate, Checkpoint, Env, EvalReport, IterStats, PpoConfig, Trainer, Transition,
 };
-use crate::report::{self, load_average, read_json, sha256_file, write_json, write_text};
+use crate::report::{self, load_average, read_json, sha256_file, write_json, write_text, RunFacts};
 use crate::{RunOptions, TrainError};
 use hhma_agents::control::{GeometricController, MovingController};
 use hhma_agents::policy::{export_onnx, MlpPolicy, Role};
@@ -230,22 +230,7 @@ impl MovingTrainConfig {
     /// The values of `preset`.
     pub fn preset(preset: Preset) -> Self {
         // Table I's PPO values; our default changes only what measurement favoured.
-        let paper = PpoConfig {
-            n_envs: 1,
-            rollout_len: 640,
-            minibatch: 64,
-            epochs: 10,
-            lr: 1e-5,
-            lr_anneal: false,
-            gamma: 0.95,
-            gae_lambda: 0.95,
-            clip: 0.2,
-            vf_coef: 0.5,
-            ent_coef: 0.0,
-            max_grad_norm: 0.5,
-            hidden: vec![64, 64],
-            init_log_std: 0.0,
-        };
+        let paper = PpoConfig::table_i();
         let ppo = match preset {
             Preset::Paper => paper,
             Preset::Default => PpoConfig {
@@ -338,21 +323,11 @@ struct RunCheckpoint {
 /// The model card (`card.json`; `card.md` renders the same fields).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct TrainReport {
-    /// The command line that produced the run.
-    pub command: String,
+    /// How the run went.
+    #[serde(flatten)]
+    pub run: RunFacts,
     /// The full configuration in force.
     pub config: MovingTrainConfig,
-    /// Environment steps trained.
-    pub steps: u64,
-    /// PPO iterations.
-    pub iterations: u64,
-    /// Training wall time in seconds, over all resumed segments, without the
-    /// final evaluation.
-    pub wall_secs: f64,
-    /// Rollout throughput: environment steps per second of rollout time.
-    pub rollout_steps_per_sec: f64,
-    /// Update throughput: samples (buffer · epochs) per second of update time.
-    pub update_samples_per_sec: f64,
     /// The deterministic-policy reach evaluation.
     pub eval: EvalReport,
     /// The geometric controller (the baselines' default) on the same episodes.
@@ -362,12 +337,6 @@ pub struct TrainReport {
     pub onnx_file: String,
     /// Its sha256.
     pub onnx_sha256: String,
-    /// Machine load (1/5/15-min averages) when this segment started and ended.
-    pub load_average: [String; 2],
-    /// Logical cores of the machine.
-    pub cores: usize,
-    /// The directory a resumed run continued from.
-    pub resumed_from: Option<String>,
 }
 
 fn config_error(e: String) -> TrainError {
@@ -459,21 +428,23 @@ pub fn train(
     let sum = |f: fn(&IterStats) -> f64| history.iter().map(f).sum::<f64>();
     let buffer = cfg.ppo.buffer() as f64;
     let rep = TrainReport {
-        command: opts.command.clone(),
+        run: RunFacts {
+            command: opts.command.clone(),
+            steps: trainer.steps(),
+            iterations: history.len() as u64,
+            wall_secs,
+            rollout_steps_per_sec: buffer * history.len() as f64 / sum(|h| h.rollout_secs),
+            update_samples_per_sec: buffer * cfg.ppo.epochs as f64 * history.len() as f64
+                / sum(|h| h.update_secs),
+            load_average: [load_start, load_average()],
+            cores: std::thread::available_parallelism().map_or(0, |n| n.get()),
+            resumed_from: opts.resume.as_ref().map(|p| p.display().to_string()),
+        },
         config: cfg.clone(),
-        steps: trainer.steps(),
-        iterations: history.len() as u64,
-        wall_secs,
-        rollout_steps_per_sec: buffer * history.len() as f64 / sum(|h| h.rollout_secs),
-        update_samples_per_sec: buffer * cfg.ppo.epochs as f64 * history.len() as f64
-            / sum(|h| h.update_secs),
         eval,
         geometric_eval,
         onnx_file: ONNX_FILE.into(),
         onnx_sha256: sha256_file(&onnx)?,
-        load_average: [load_start, load_average()],
-        cores: std::thread::available_parallelism().map_or(0, |n| n.get()),
-        resumed_from: opts.resume.as_ref().map(|p| p.display().to_string()),
     };
     write_json(&out.join("card.json"), &rep)?;
     write_text(&out.join("card.md"), &card_md(&rep))?;
@@ -502,11 +473,7 @@ fn card_md(r: &TrainReport) -> String {
         "# Moving policy π^M — model card\n\n\
          - file: `{}` (sha256 `{}`)\n\
          - role: moving (13 obs → 5 accelerations, contract of hhma-agents)\n\
-         - command: `{}`\n\
-         - preset: {:?}, seed {}, eval seed {}\n\
-         - trained: {} environment steps in {} PPO iterations, wall time {:.0} s on {} cores \
-           (load average at start / end: {} / {})\n\
-         - throughput: rollout {:.0} steps/s, update {:.0} samples/s\n\n\
+         {}\n\
          ## Evaluation ({} episodes, deterministic policy)\n\n\
          - reach rate (d < {} m within {} steps): {:.2} %\n\
          - mean time to reach: {} s\n\
@@ -515,18 +482,8 @@ fn card_md(r: &TrainReport) -> String {
          ## Hyperparameters\n\n```json\n{}\n```\n",
         r.onnx_file,
         r.onnx_sha256,
-        r.command,
-        c.preset,
-        c.seed,
-        c.eval_seed,
-        r.steps,
-        r.iterations,
-        r.wall_secs,
-        r.cores,
-        r.load_average[0],
-        r.load_average[1],
-        r.rollout_steps_per_sec,
-        r.update_samples_per_sec,
+        r.run
+            .markdown(&format!("{:?}", c.preset), c.seed, c.eval_seed),
         r.eval.episodes,
         c.env.terminal_distance,
         c.env.episode_cap,

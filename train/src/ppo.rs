@@ -109,6 +109,28 @@ pub struct PpoConfig {
 }
 
 impl PpoConfig {
+    /// Table I's PPO settings (lr 1e-5, clip 0.2, max grad norm 0.5, batch
+    /// 64, buffer 640, γ 0.95, 10 update epochs; one environment, 64-64
+    /// hidden layers, no entropy bonus where the paper is silent).
+    pub fn table_i() -> Self {
+        PpoConfig {
+            n_envs: 1,
+            rollout_len: 640,
+            minibatch: 64,
+            epochs: 10,
+            lr: 1e-5,
+            lr_anneal: false,
+            gamma: 0.95,
+            gae_lambda: 0.95,
+            clip: 0.2,
+            vf_coef: 0.5,
+            ent_coef: 0.0,
+            max_grad_norm: 0.5,
+            hidden: vec![64, 64],
+            init_log_std: 0.0,
+        }
+    }
+
     /// Samples per iteration.
     pub fn buffer(&self) -> usize {
         self.n_envs * self.rollout_len

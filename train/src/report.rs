@@ -5,7 +5,7 @@
 use crate::ppo::IterStats;
 use crate::TrainError;
 use plotters::prelude::*;
-use serde::{de::DeserializeOwned, Serialize};
+use serde::{de::DeserializeOwned, Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -18,6 +18,55 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
     move |source| TrainError::Io {
         path: path.to_path_buf(),
         source,
+    }
+}
+
+/// How a training run went, common to every model card (flattened into
+/// each card's JSON).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunFacts {
+    /// The command line that produced the run.
+    pub command: String,
+    /// Environment steps trained.
+    pub steps: u64,
+    /// Training iterations.
+    pub iterations: u64,
+    /// Training wall time in seconds, over all resumed segments, without the
+    /// final evaluation.
+    pub wall_secs: f64,
+    /// Rollout throughput: environment steps per second of rollout time.
+    pub rollout_steps_per_sec: f64,
+    /// Update throughput: samples (buffer · epochs, every learner) per second
+    /// of update time.
+    pub update_samples_per_sec: f64,
+    /// Machine load (1/5/15-min averages) when this segment started and ended.
+    pub load_average: [String; 2],
+    /// Logical cores of the machine.
+    pub cores: usize,
+    /// The directory a resumed run continued from.
+    pub resumed_from: Option<String>,
+}
+
+impl RunFacts {
+    /// The card lines on how the run was made: command, preset and seeds,
+    /// steps, wall time, machine load, throughput.
+    pub fn markdown(&self, preset: &str, seed: u64, eval_seed: u64) -> String {
+        format!(
+            "- command: `{}`\n\
+             - preset: {preset}, seed {seed}, eval seed {eval_seed}\n\
+             - trained: {} environment steps in {} iterations, wall time {:.0} s on {} cores \
+               (load average at start / end: {} / {})\n\
+             - throughput: rollout {:.0} steps/s, update {:.0} samples/s\n",
+            self.command,
+            self.steps,
+            self.iterations,
+            self.wall_secs,
+            self.cores,
+            self.load_average[0],
+            self.load_average[1],
+            self.rollout_steps_per_sec,
+            self.update_samples_per_sec
+        )
     }
 }
 

@@ -44,7 +44,7 @@
 use crate::net::{load_vars, save_vars, ActorCritic, Adam, AdamState};
 use crate::norm::RunningNorm;
 use crate::ppo::{self, gae, rows, squash, tensor, IterStats, PpoConfig, Samples, HALF_LN_2PI};
-use crate::report::{self, load_average, read_json, sha256_file, write_json, write_text};
+use crate::report::{self, load_average, read_json, sha256_file, write_json, write_text, RunFacts};
 use crate::{RunOptions, TrainError};
 use candle_core::{Device, Tensor, Var};
 use hhma_agents::actor::Actor;
@@ -126,22 +126,7 @@ impl SearchTrainConfig {
     /// rewards as printed (uncapped spread, no success bonus); `default` is
     /// what trained better here (see the model card).
     pub fn preset(preset: Preset) -> Self {
-        let paper = PpoConfig {
-            n_envs: 1,
-            rollout_len: 640,
-            minibatch: 64,
-            epochs: 10,
-            lr: 1e-5,
-            lr_anneal: false,
-            gamma: 0.95,
-            gae_lambda: 0.95,
-            clip: 0.2,
-            vf_coef: 0.5,
-            ent_coef: 0.0,
-            max_grad_norm: 0.5,
-            hidden: vec![64, 64],
-            init_log_std: 0.0,
-        };
+        let paper = PpoConfig::table_i();
         let paper_rewards = SearchRewards {
             e2t_max: 200.0,
             distance_scale: 100.0,
@@ -314,7 +299,12 @@ fn cover(world: &World, cells: &[Vec3], covered: &mut [bool]) -> usize {
     let snap = world.snapshot();
     let mut new = 0;
     for (cell, seen) in cells.iter().zip(covered.iter_mut()) {
-        if !*seen && snap.uuvs.iter().any(|u| in_sector(sonar, &polar(sonar, u, cell))) {
+        if !*seen
+            && snap
+                .uuvs
+                .iter()
+                .any(|u| in_sector(sonar, &polar(sonar, u, cell)))
+        {
             *seen = true;
             new += 1;
         }
@@ -789,19 +779,13 @@ pub struct SearchEval {
 /// The model card of a search run (`card.json`; `card.md` renders it).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SearchReport {
-    pub command: String,
+    /// How the run went.
+    #[serde(flatten)]
+    pub run: RunFacts,
     pub config: SearchTrainConfig,
-    pub steps: u64,
-    pub iterations: u64,
-    pub wall_secs: f64,
-    pub rollout_steps_per_sec: f64,
-    pub update_samples_per_sec: f64,
     pub eval: SearchEval,
     pub onnx_sha256: [(String, String); 2],
     pub moving_policy_sha256: String,
-    pub load_average: [String; 2],
-    pub cores: usize,
-    pub resumed_from: Option<String>,
 }
 
 fn config_error(e: impl std::fmt::Display) -> TrainError {
@@ -965,23 +949,25 @@ pub fn train(
     let sum = |f: fn(&SearchIterStats) -> f64| history.iter().map(f).sum::<f64>();
     let iters = history.len() as f64;
     let rep = SearchReport {
-        command: opts.command.clone(),
+        run: RunFacts {
+            command: opts.command.clone(),
+            steps,
+            iterations: history.len() as u64,
+            wall_secs,
+            rollout_steps_per_sec: buffer as f64 * iters / sum(|h| h.estimating.rollout_secs),
+            update_samples_per_sec: 2.0 * (buffer * cfg.ppo.epochs as u64) as f64 * iters
+                / sum(|h| h.estimating.update_secs),
+            load_average: [load_start, load_average()],
+            cores: std::thread::available_parallelism().map_or(0, |n| n.get()),
+            resumed_from: opts.resume.as_ref().map(|p| p.display().to_string()),
+        },
         config: cfg.clone(),
-        steps,
-        iterations: history.len() as u64,
-        wall_secs,
-        rollout_steps_per_sec: buffer as f64 * iters / sum(|h| h.estimating.rollout_secs),
-        update_samples_per_sec: 2.0 * (buffer * cfg.ppo.epochs as u64) as f64 * iters
-            / sum(|h| h.estimating.update_secs),
         eval,
         onnx_sha256: [
             (ESTIMATING_FILE.into(), sha256_file(&files.estimating)?),
             (PLANNING_FILE.into(), sha256_file(&files.planning)?),
         ],
         moving_policy_sha256: sha256_file(&cfg.moving_policy)?,
-        load_average: [load_start, load_average()],
-        cores: std::thread::available_parallelism().map_or(0, |n| n.get()),
-        resumed_from: opts.resume.as_ref().map(|p| p.display().to_string()),
     };
     write_json(&out.join("card.json"), &rep)?;
     write_text(&out.join("card.md"), &card_md(&rep))?;
@@ -1073,12 +1059,8 @@ fn card_md(r: &SearchReport) -> String {
         "# Estimating π^E and planning π^P — model card\n\n\
          - files: `{}` (sha256 `{}`), `{}` (sha256 `{}`)\n\
          - roles: estimating (31 → 5: O′, r′, λ) and planning (34 → 9: three MTPs), contracts of hhma-agents\n\
-         - trained with the frozen moving policy `{}` (sha256 `{}`) on ONNX Runtime\n\
-         - command: `{}`\n\
-         - preset: {:?}, seed {}, eval seed {}\n\
-         - trained: {} environment steps (ticks) in {} IPPO iterations, wall time {:.0} s on {} cores \
-           (load average at start / end: {} / {})\n\
-         - throughput: rollout {:.0} steps/s, update {:.0} samples/s (both learners)\n\n\
+         - trained with the frozen moving policy `{}` (sha256 `{}`)\n\
+         {}\n\
          ## Evaluation ({} episodes through `run_episode`, the `hhma eval --planner rl` path)\n\n\
          - success rate: {:.2} %\n\
          - mean search time of the successful episodes: {} s\n\
@@ -1090,18 +1072,7 @@ fn card_md(r: &SearchReport) -> String {
         r.onnx_sha256[1].1,
         c.moving_policy.display(),
         r.moving_policy_sha256,
-        r.command,
-        c.preset,
-        c.seed,
-        c.eval_seed,
-        r.steps,
-        r.iterations,
-        r.wall_secs,
-        r.cores,
-        r.load_average[0],
-        r.load_average[1],
-        r.rollout_steps_per_sec,
-        r.update_samples_per_sec,
+        r.run.markdown(&format!("{:?}", c.preset), c.seed, c.eval_seed),
         r.eval.episodes,
         100.0 * r.eval.success_rate,
         opt(r.eval.mean_search_time),

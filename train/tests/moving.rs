@@ -52,7 +52,7 @@ fn a_short_run_writes_every_artifact_and_repeats_bit_for_bit() {
     ] {
         assert!(a.join(f).is_file(), "{f} missing");
     }
-    assert_eq!(rep.steps, 512);
+    assert_eq!(rep.run.steps, 512);
     assert_eq!(rep.eval.episodes, 5);
     assert_eq!(
         std::fs::read_to_string(a.join("curves.csv"))
@@ -89,7 +89,7 @@ fn a_resumed_run_continues_exactly() {
     run(&steady(512), &full, None);
     run(&steady(256), &half, None);
     let rep = run(&steady(512), &rest, Some(&half));
-    assert_eq!(rep.iterations, 4, "history carries over");
+    assert_eq!(rep.run.iterations, 4, "history carries over");
     let onnx = |d: &Path| std::fs::read(d.join(ONNX_FILE)).unwrap();
     assert!(
         onnx(&full) == onnx(&rest),

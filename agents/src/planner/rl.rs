@@ -21,6 +21,7 @@
 use super::{Plan, PlanInput, Planner, UuvView};
 use crate::actor::{Actor, Guard};
 use crate::policy::Role;
+use hhma_links::msg::UuvReport;
 use hhma_sim::world::UUVS_PER_FORMATION;
 
 /// π^E then π^P on one formation's USV.
@@ -68,45 +69,45 @@ impl RlPlanner {
         ]
     }
 
-    /// The estimating observation (31): per UUV ε (5) and κ (4), then O^E(t−1), r^E(t−1).
-    pub fn estimating_obs(&self, uuvs: &[Option<UuvView>], previous: [f64; 4]) -> Vec<f32> {
-        let mut obs = Vec::with_capacity(Role::Estimating.obs_dim());
+    /// Per UUV its ε (position in the formation frame) then `tail` of its
+    /// report — zeros for a UUV never heard from — then the estimate.
+    fn observation<const N: usize>(
+        &self,
+        role: Role,
+        uuvs: &[Option<UuvView>],
+        estimate: [f64; 4],
+        tail: impl Fn(&UuvReport) -> [f32; N],
+    ) -> Vec<f32> {
+        let mut obs = Vec::with_capacity(role.obs_dim());
         for v in uuvs {
             match v {
                 Some(v) => {
-                    let r = &v.report;
-                    obs.extend(self.local(&r.pose));
-                    obs.extend_from_slice(&r.pose[3..]);
-                    obs.push(r.kappa[0]);
-                    if r.kappa[0] > 0.5 {
-                        obs.extend(self.local(&r.kappa[1..]));
-                    } else {
-                        obs.extend([0.0; 3]);
-                    }
+                    obs.extend(self.local(&v.report.pose));
+                    obs.extend_from_slice(&v.report.pose[3..]);
+                    obs.extend(tail(&v.report));
                 }
-                None => obs.extend([0.0; 9]),
-            }
-        }
-        obs.extend(self.local_estimate(previous));
-        obs
-    }
-
-    /// The planning observation (34): per UUV ε (5) and ν (5), then O^E(t), r^E(t).
-    pub fn planning_obs(&self, uuvs: &[Option<UuvView>], estimate: [f64; 4]) -> Vec<f32> {
-        let mut obs = Vec::with_capacity(Role::Planning.obs_dim());
-        for v in uuvs {
-            match v {
-                Some(v) => {
-                    let r = &v.report;
-                    obs.extend(self.local(&r.pose));
-                    obs.extend_from_slice(&r.pose[3..]);
-                    obs.extend_from_slice(&r.vel);
-                }
-                None => obs.extend([0.0; 10]),
+                None => obs.extend(std::iter::repeat_n(0.0, 5 + N)),
             }
         }
         obs.extend(self.local_estimate(estimate));
         obs
+    }
+
+    /// The estimating observation (31): per UUV ε (5) and κ (4), then O^E(t−1), r^E(t−1).
+    pub fn estimating_obs(&self, uuvs: &[Option<UuvView>], previous: [f64; 4]) -> Vec<f32> {
+        self.observation(Role::Estimating, uuvs, previous, |r| {
+            if r.kappa[0] > 0.5 {
+                let [x, y, z] = self.local(&r.kappa[1..]);
+                [r.kappa[0], x, y, z]
+            } else {
+                [0.0; 4]
+            }
+        })
+    }
+
+    /// The planning observation (34): per UUV ε (5) and ν (5), then O^E(t), r^E(t).
+    pub fn planning_obs(&self, uuvs: &[Option<UuvView>], estimate: [f64; 4]) -> Vec<f32> {
+        self.observation(Role::Planning, uuvs, estimate, |r| r.vel)
     }
 
     /// Policy actions replaced by their safe default so far (π^E, π^P).
@@ -163,7 +164,6 @@ const _: () = assert!(UUVS_PER_FORMATION * 10 + 4 == Role::Planning.obs_dim());
 mod tests {
     use super::*;
     use crate::actor::testing::Fixed;
-    use hhma_links::msg::UuvReport;
 
     fn view(pos: [f32; 3], kappa: [f32; 4]) -> Option<UuvView> {
         Some(UuvView {
