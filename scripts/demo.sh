@@ -9,7 +9,8 @@ command -v cargo >/dev/null || { echo "error: cargo not found: install Rust (htt
 if [ -f scripts/setup-python.sh ]; then bash scripts/setup-python.sh; fi
 cargo build --locked --bin hhma
 hhma="$CARGO_TARGET_DIR/debug/hhma"
-"$hhma" episode --config configs/paper.toml --planner oracle --out out/demo
+# The trained policies (models/) on one seed they solve in 59 s, then a baseline.
+"$hhma" episode --config configs/paper.toml --planner rl --seed 108 --out out/demo
 "$hhma" episode --config configs/paper.toml --planner dense-parallel --motion ideal --out out/demo-dense-parallel
-"$hhma" eval --config configs/paper.toml --planner all --motion ideal --episodes 200 --out out/demo-eval
+"$hhma" eval --config configs/paper.toml --planner all --episodes 200 --out out/demo-eval
 echo "pictures: out/demo/trajectory.png, out/demo-dense-parallel/trajectory.png; tables: out/demo-eval/"
