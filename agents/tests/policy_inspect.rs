@@ -59,3 +59,24 @@ fn inspect_refuses_a_file_that_breaks_its_contract() {
         "{err}"
     );
 }
+
+/// The shipped policies meet their contracts and both engines agree on them
+/// within 1e-5 of each action's range (float32 rounding on actions of ~100 m).
+#[test]
+fn shipped_policies_meet_their_contracts_on_both_backends() {
+    let models = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models");
+    for role in Role::ALL {
+        let report = inspect(models.join(format!("{role}.onnx"))).unwrap();
+        assert_eq!(report.model.role, role);
+        assert_eq!(report.rows_out_of_bounds, 0, "{report}");
+        let range = role
+            .action_low()
+            .iter()
+            .zip(role.action_high())
+            .map(|(l, h)| h - l)
+            .fold(0.0f32, f32::max);
+        if let CrossCheck::Compared { max_abs_diff, .. } = &report.cross_check {
+            assert!(*max_abs_diff <= 1e-5 * range, "{report}");
+        }
+    }
+}
