@@ -207,9 +207,15 @@ pub fn steps_bar(total_steps: u64) -> indicatif::ProgressBar {
     bar
 }
 
-/// Moves `bar` to `steps` with `message`, finishing it at the end.
+/// Moves `bar` to `steps` with `message`, finishing it at the end. Where
+/// the bar cannot draw (stderr is not a terminal: CI, a log file), a plain
+/// line goes to stderr at every 5 % of the run instead.
 pub fn advance(bar: &indicatif::ProgressBar, steps: u64, message: String) {
-    let total = bar.length().unwrap_or(steps);
+    let total = bar.length().unwrap_or(steps).max(1);
+    let twentieth = |s: u64| s.min(total) * 20 / total;
+    if bar.is_hidden() && twentieth(bar.position()) != twentieth(steps) {
+        eprintln!("{}/{total} steps  {message}", steps.min(total));
+    }
     bar.set_position(steps.min(total));
     bar.set_message(message);
     if steps >= total {
