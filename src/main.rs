@@ -3,12 +3,13 @@
 mod eval;
 mod paper;
 mod plot;
+mod run;
 mod stats;
 mod sweep;
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use hhma_agents::mission::{run_episode, EpisodeSpec};
+use hhma_agents::mission::{run_episode, EpisodeResult, EpisodeSpec};
 use hhma_agents::planner::PlannerKind;
 use hhma_sim::config::{Motion, Scenario};
 use std::path::{Path, PathBuf};
@@ -33,6 +34,12 @@ enum Cmd {
     Episode(EpisodeArgs),
     /// Sweep one numeric scenario key (e.g. links.acoustic.loss) over values.
     Sweep(SweepArgs),
+    /// Rehearse: the sim and one process per vehicle over Zenoh on loopback
+    /// (or, with --in-process, the same episodes in this process).
+    Run(RunArgs),
+    /// Measure lockstep ticks per second over Zenoh (median per scenario) beside
+    /// the in-process loop.
+    Bench(BenchArgs),
     /// Check ONNX policy files against their contract and run them on both backends.
     Inspect(InspectArgs),
 }
@@ -99,6 +106,63 @@ struct EpisodeArgs {
     json: bool,
     /// Output directory for trajectory.png and episode.json.
     #[arg(long, default_value = "out/episode")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct RunArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    #[arg(long, default_value = "oracle")]
+    planner: String,
+    /// First episode seed (episode i uses seed + i); default: the scenario's seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    #[arg(long, default_value_t = 1)]
+    episodes: u64,
+    /// Run the episodes in this process, without Zenoh.
+    #[arg(long)]
+    in_process: bool,
+    /// `lockstep` (reproducible: equals --in-process bit for bit) or `realtime`
+    /// (wall-clock pacing, as on the vehicles).
+    #[arg(long, value_enum, default_value = "lockstep")]
+    clock: hhma_node::sim::ClockMode,
+    /// Real time: simulated seconds per wall second.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Lockstep: seconds the sim waits for a vehicle's tick before holding its
+    /// last command and counting a miss.
+    #[arg(long, default_value_t = 10.0)]
+    tick_timeout: f64,
+    /// Print the summary JSON (with each episode's digest) as the last line.
+    #[arg(long)]
+    json: bool,
+    /// Output directory for trajectory.png and scenario.toml.
+    #[arg(long, default_value = "out/run")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct BenchArgs {
+    /// Scenario files (comma-separated).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "configs/paper.toml,configs/two-formations.toml"
+    )]
+    configs: Vec<PathBuf>,
+    #[arg(long, default_value = "parallel")]
+    planner: String,
+    /// Episodes per scenario (the median is over these).
+    #[arg(long, default_value_t = 5)]
+    episodes: u64,
+    /// Episode length in simulated seconds (= ticks at dt 1 s).
+    #[arg(long, default_value_t = 1000.0)]
+    max_time: f64,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Scratch directory for the processes' scenario files.
+    #[arg(long, default_value = "out/bench")]
     out: PathBuf,
 }
 
@@ -212,27 +276,22 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
     Ok(())
 }
 
-fn cmd_episode(a: EpisodeArgs) -> Result<()> {
-    let sc = load_scenario(&a.scenario)?;
-    let planner: PlannerKind = a.planner.parse().map_err(usage)?;
-    let seed = a.seed.unwrap_or(sc.seed);
-    let ep = run_episode(&EpisodeSpec {
-        scenario: &sc,
-        planner,
-        seed,
-        record: true,
-    });
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let png = a.out.join("trajectory.png");
+/// Writes `dir/trajectory.png` of `ep`, framed by every formation's UUV box.
+fn plot_episode(sc: &Scenario, ep: &EpisodeResult, dir: &Path) -> Result<PathBuf> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let png = dir.join("trajectory.png");
     let (mut lo, mut hi) = sc.uuv_box(0);
     for f in 1..sc.formations.len() {
         let (l, h) = sc.uuv_box(f);
         lo = lo.inf(&l);
         hi = hi.sup(&h);
     }
-    plot::trajectory(&ep, lo.into(), hi.into(), &png)?;
-    let json = serde_json::to_string(&ep)?;
-    std::fs::write(a.out.join("episode.json"), format!("{json}\n"))?;
+    plot::trajectory(ep, lo.into(), hi.into(), &png)?;
+    Ok(png)
+}
+
+/// The human-readable episode summary: outcome, per-link frames, distances.
+fn print_episode(sc: &Scenario, ep: &EpisodeResult) {
     let outcome = match &ep.found_by {
         Some(by) => format!("FOUND by {by} after {:.0} s", ep.time),
         None => format!("NOT FOUND within {:.0} s", ep.time),
@@ -241,7 +300,7 @@ fn cmd_episode(a: EpisodeArgs) -> Result<()> {
         "episode: planner {} seed {} motion {} — {outcome}",
         ep.planner,
         ep.seed,
-        motion_name(&sc)
+        motion_name(sc)
     );
     for (link, r) in &ep.links {
         println!(
@@ -260,9 +319,132 @@ fn cmd_episode(a: EpisodeArgs) -> Result<()> {
         .map(|d| format!("{d:.0} m"))
         .collect();
     println!("  travelled: {}", dists.join(", "));
+    println!("  digest: {}", ep.digest);
+}
+
+fn cmd_episode(a: EpisodeArgs) -> Result<()> {
+    let sc = load_scenario(&a.scenario)?;
+    let planner: PlannerKind = a.planner.parse().map_err(usage)?;
+    let seed = a.seed.unwrap_or(sc.seed);
+    let ep = run_episode(&EpisodeSpec {
+        scenario: &sc,
+        planner,
+        seed,
+        record: true,
+    });
+    let png = plot_episode(&sc, &ep, &a.out)?;
+    let json = serde_json::to_string(&ep)?;
+    std::fs::write(a.out.join("episode.json"), format!("{json}\n"))?;
+    print_episode(&sc, &ep);
     println!("  wrote {}", png.display());
     if a.json {
         println!("{json}");
+    }
+    Ok(())
+}
+
+/// Exit code 1 when any process died; the summary is printed first either way.
+fn cmd_run(a: RunArgs) -> Result<()> {
+    let sc = load_scenario(&a.scenario)?;
+    let planner: PlannerKind = a.planner.parse().map_err(usage)?;
+    let plan = run::RunPlan {
+        scenario: &sc,
+        planner,
+        seed: a.seed.unwrap_or(sc.seed),
+        episodes: a.episodes,
+        clock: a.clock,
+        speed: a.speed,
+        tick_timeout: a.tick_timeout,
+        out: &a.out,
+    };
+    run::check(&plan, a.in_process)?;
+    let summary = if a.in_process {
+        run::in_process(&plan)
+    } else {
+        run::zenoh(&plan)?
+    };
+    for ep in &summary.episodes {
+        print_episode(&sc, &ep.result);
+        let misses: u64 = ep.misses.values().sum();
+        println!(
+            "  {} {} · {:.0} ticks/s · {misses} missed ticks · {} late · {} messages dropped by the sim",
+            summary.transport,
+            summary.clock,
+            ep.ticks_per_s,
+            ep.late,
+            ep.dropped.total()
+        );
+        if let Some(rt) = &ep.realtime {
+            println!(
+                "  real time: tick jitter p50 {:.2} ms p99 {:.2} ms · frame delay error p99 {:.2} ms ({} frames)",
+                rt.tick_jitter_ms_p50, rt.tick_jitter_ms_p99, rt.frame_delay_error_ms_p99, rt.frames
+            );
+        }
+    }
+    if let Some(last) = summary.episodes.last() {
+        let png = plot_episode(&sc, &last.result, &a.out)?;
+        println!("  wrote {}", png.display());
+    }
+    for d in &summary.died {
+        eprintln!("error: {d}");
+    }
+    if a.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    }
+    if !summary.died.is_empty() {
+        anyhow::bail!("{} process(es) died or failed", summary.died.len());
+    }
+    if summary.episodes.len() as u64 != a.episodes {
+        anyhow::bail!(
+            "{} of {} episodes completed",
+            summary.episodes.len(),
+            a.episodes
+        );
+    }
+    Ok(())
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => (v[n / 2 - 1] + v[n / 2]) / 2.0,
+    }
+}
+
+fn cmd_bench(a: BenchArgs) -> Result<()> {
+    let planner: PlannerKind = a.planner.parse().map_err(usage)?;
+    println!("| scenario | vehicles | ticks/episode | lockstep over Zenoh (median ticks/s) | in-process (median ticks/s) |");
+    println!("|---|---|---|---|---|");
+    for cfg in &a.configs {
+        let sc = Scenario::from_file(cfg)
+            .and_then(|sc| sc.with_number("mission.max_time", a.max_time, Path::new("--max-time")))
+            .map_err(usage)?;
+        let plan = run::RunPlan {
+            scenario: &sc,
+            planner,
+            seed: a.seed,
+            episodes: a.episodes,
+            clock: hhma_node::sim::ClockMode::Lockstep,
+            speed: 1.0,
+            tick_timeout: 10.0,
+            out: &a.out,
+        };
+        run::check(&plan, false)?;
+        let z = run::zenoh(&plan)?;
+        if !z.died.is_empty() {
+            anyhow::bail!("{}: {}", cfg.display(), z.died.join("; "));
+        }
+        let i = run::in_process(&plan);
+        let ticks = median(z.episodes.iter().map(|e| e.result.ticks as f64).collect());
+        println!(
+            "| {} | {} | {ticks:.0} | {:.0} | {:.0} |",
+            cfg.display(),
+            1 + sc.formations.len() * 4,
+            median(z.episodes.iter().map(|e| e.ticks_per_s).collect()),
+            median(i.episodes.iter().map(|e| e.ticks_per_s).collect()),
+        );
     }
     Ok(())
 }
@@ -313,6 +495,8 @@ fn main() -> ExitCode {
         Cmd::Eval(a) => cmd_eval(a),
         Cmd::Episode(a) => cmd_episode(a),
         Cmd::Sweep(a) => cmd_sweep(a),
+        Cmd::Run(a) => cmd_run(a),
+        Cmd::Bench(a) => cmd_bench(a),
         Cmd::Inspect(a) => cmd_inspect(a),
     };
     match result {

@@ -6,6 +6,10 @@
 //! order; their frames are submitted to the emulator at the current time (so even an
 //! ideal link delivers them at the next tick, as it would between separate
 //! processes); the world advances by the commands.
+//!
+//! The ocean's half of that tick (sense, deliver, submit, advance, and the episode's
+//! bookkeeping) is [`Ocean`], shared with the Zenoh sim node, so the distributed
+//! rehearsal runs the very same code and reproduces this loop bit for bit.
 
 use crate::outbox::{link_between, Outbox};
 use crate::planner::PlannerKind;
@@ -17,8 +21,8 @@ use hhma_links::msg::{Command, LinkMsg};
 use hhma_links::wire::{self, Body, Envelope};
 use hhma_links::{Frame, FrameEmulator, VehicleId};
 use hhma_sim::config::Scenario;
-use hhma_sim::world::{Found, Snapshot, World, UUVS_PER_FORMATION};
-use serde::Serialize;
+use hhma_sim::world::{Found, Sensing, Snapshot, World, UUVS_PER_FORMATION};
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// What to run.
@@ -32,7 +36,7 @@ pub struct EpisodeSpec<'a> {
 }
 
 /// The outcome of one episode.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct EpisodeResult {
     pub seed: u64,
     pub planner: String,
@@ -47,12 +51,16 @@ pub struct EpisodeResult {
     pub links: BTreeMap<String, LinkReport>,
     /// Link frames that arrived but could not be decoded.
     pub undecodable: u64,
+    /// BLAKE3 (hex) over every vehicle's and the target's true state at every tick:
+    /// two transports ran the same episode iff their digests agree.
+    pub digest: String,
     #[serde(skip)]
     pub trace: Vec<Snapshot>,
     /// Earth-frame sonar detections received by the USVs, with their time.
     #[serde(skip)]
     pub detections: Vec<(f64, [f64; 3])>,
-    /// Each formation's target estimate per tick [x, y, z, r].
+    /// Each formation's target estimate per tick [x, y, z, r] (in-process only: over
+    /// Zenoh the estimates live in the USV processes).
     #[serde(skip)]
     pub estimates: Vec<Vec<[f64; 4]>>,
 }
@@ -69,16 +77,176 @@ fn decode(bytes: &[u8]) -> Option<LinkMsg> {
     }
 }
 
+/// One link frame handed to its receiver this tick.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Delivered {
+    pub link: hhma_links::Link,
+    pub src: VehicleId,
+    pub dst: VehicleId,
+    /// The encoded envelope as the sender produced it (the Zenoh sim forwards it).
+    pub payload: Vec<u8>,
+    /// Its decoded message (the in-process loop hands it to the computer).
+    pub msg: LinkMsg,
+    /// Emulated arrival time (s): a real-time node publishes it then.
+    pub at: f64,
+}
+
+/// The ocean's side of the mission loop: the world, the link emulator and the
+/// episode's records. Both transports drive it in the same order per tick —
+/// [`Ocean::sense`], [`Ocean::deliver`], the computers, [`Ocean::submit`] for each
+/// frame in vehicle order, [`Ocean::advance`] — which is what makes a lockstep
+/// episode over Zenoh identical to the in-process one.
+pub struct Ocean {
+    world: World,
+    emu: FrameEmulator,
+    ids: Vec<VehicleId>,
+    spec_seed: u64,
+    planner: String,
+    record: bool,
+    undecodable: u64,
+    trace: Vec<Snapshot>,
+    detections: Vec<(f64, [f64; 3])>,
+    digest: blake3::Hasher,
+}
+
+impl Ocean {
+    /// The episode's world (starts as the planner prescribes) and emulator.
+    pub fn new(spec: &EpisodeSpec) -> Self {
+        let sc = spec.scenario;
+        let world = World::new(
+            sc,
+            spec.seed,
+            &spec.planner.starts(sc),
+            spec.planner.needs_oracle(),
+        );
+        Ocean {
+            ids: world.vehicles(),
+            world,
+            emu: FrameEmulator::new(&sc.links, spec.seed),
+            spec_seed: spec.seed,
+            planner: spec.planner.name().to_string(),
+            record: spec.record,
+            undecodable: 0,
+            trace: Vec::new(),
+            detections: Vec::new(),
+            digest: blake3::Hasher::new(),
+        }
+    }
+
+    /// Every vehicle in the fixed processing order (commands go in this order).
+    pub fn vehicles(&self) -> &[VehicleId] {
+        &self.ids
+    }
+
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Senses the current tick, folds the true state into the digest (and the trace
+    /// when recording); `None` once the episode is over (that last state is hashed
+    /// too).
+    pub fn sense(&mut self) -> Option<Sensing> {
+        let sensing = self.world.sense();
+        let snap = self.world.snapshot();
+        // postcard writes every f64 as its 8 little-endian bytes: the digest sees
+        // the exact bits.
+        postcard::to_io(&snap, &mut self.digest)
+            .expect("postcard serialisation into a hasher cannot fail");
+        if self.record {
+            self.trace.push(snap);
+        }
+        (!self.world.done()).then_some(sensing)
+    }
+
+    /// Frames due by `now`, in the emulator's order (arrival time, submit order).
+    /// Undecodable payloads are counted and withheld; sonar detections reported to
+    /// a USV are recorded for the plots.
+    pub fn deliver(&mut self, now: f64) -> Vec<Delivered> {
+        let mut out = Vec::new();
+        for d in self.emu.due(now) {
+            let Some(msg) = decode(&d.frame.payload) else {
+                self.undecodable += 1;
+                continue;
+            };
+            if let (VehicleId::Usv { .. }, LinkMsg::Report(r)) = (d.frame.dst, &msg) {
+                if r.kappa[0] > 0.5 {
+                    self.detections.push((
+                        now,
+                        [r.kappa[1] as f64, r.kappa[2] as f64, r.kappa[3] as f64],
+                    ));
+                }
+            }
+            out.push(Delivered {
+                link: d.frame.link,
+                src: d.frame.src,
+                dst: d.frame.dst,
+                payload: d.frame.payload,
+                msg,
+                at: d.at,
+            });
+        }
+        out
+    }
+
+    /// Arrival time of the next queued frame (a real-time node sleeps until then).
+    pub fn next_due(&self) -> Option<f64> {
+        self.emu.next_due()
+    }
+
+    /// Submits one encoded frame from `src` to `dst` at the current time. Returns
+    /// false (and submits nothing) when no link joins the two vehicles.
+    pub fn submit(&mut self, src: VehicleId, dst: VehicleId, payload: Vec<u8>) -> bool {
+        let Some(link) = link_between(src, dst) else {
+            return false;
+        };
+        self.emu.submit(Frame {
+            link,
+            src,
+            dst,
+            send_time: self.world.time(),
+            src_pos: self.world.position(src),
+            dst_pos: self.world.position(dst),
+            payload,
+        });
+        true
+    }
+
+    /// Applies one command per vehicle, in [`Ocean::vehicles`] order, for one dt.
+    pub fn advance(&mut self, commands: &[Command]) {
+        self.world.advance(commands);
+    }
+
+    /// The episode's outcome and counters.
+    pub fn finish(self) -> EpisodeResult {
+        let world = &self.world;
+        let found: Option<Found> = world.found();
+        let stats = self.emu.stats();
+        EpisodeResult {
+            seed: self.spec_seed,
+            planner: self.planner,
+            success: found.is_some(),
+            time: found.map_or(world.time(), |f| f.time),
+            found_by: found.map(|f| f.uuv.to_string()),
+            ticks: world.tick(),
+            uuv_distances: world.uuv_distances(),
+            links: [hhma_links::Link::Acoustic, hhma_links::Link::Rf]
+                .into_iter()
+                .map(|l| (l.as_str().to_string(), stats.link(l).report()))
+                .collect(),
+            undecodable: self.undecodable,
+            digest: self.digest.finalize().to_hex().to_string(),
+            trace: self.trace,
+            detections: self.detections,
+            estimates: Vec::new(),
+        }
+    }
+}
+
 /// Runs one episode to success or the time limit.
 pub fn run_episode(spec: &EpisodeSpec) -> EpisodeResult {
     let sc = spec.scenario;
-    let mut world = World::new(
-        sc,
-        spec.seed,
-        &spec.planner.starts(sc),
-        spec.planner.needs_oracle(),
-    );
-    let ids = world.vehicles();
+    let mut ocean = Ocean::new(spec);
+    let ids = ocean.vehicles().to_vec();
     let mut uav = UavComputer::new(sc);
     let mut usvs: Vec<UsvComputer> = (0..sc.formations.len())
         .map(|f| UsvComputer::new(f as u8, sc, spec.planner.build(sc, f)))
@@ -88,29 +256,12 @@ pub fn run_episode(spec: &EpisodeSpec) -> EpisodeResult {
         .filter(|id| matches!(id, VehicleId::Uuv { .. }))
         .map(|id| UuvComputer::new(*id, sc, None))
         .collect();
-    let mut emu = FrameEmulator::new(&sc.links, spec.seed);
-    let mut inbox: BTreeMap<VehicleId, Vec<(VehicleId, LinkMsg)>> = BTreeMap::new();
-    let mut undecodable = 0;
-    let mut trace = Vec::new();
-    let mut detections = Vec::new();
     let mut estimates = vec![Vec::new(); usvs.len()];
-    loop {
-        let sensing = world.sense();
-        if spec.record {
-            trace.push(world.snapshot());
-        }
-        if world.done() {
-            break;
-        }
-        let (tick, now) = (world.tick(), world.time());
-        for d in emu.due(now) {
-            match decode(&d.frame.payload) {
-                Some(msg) => inbox
-                    .entry(d.frame.dst)
-                    .or_default()
-                    .push((d.frame.src, msg)),
-                None => undecodable += 1,
-            }
+    while let Some(sensing) = ocean.sense() {
+        let (tick, now) = (ocean.world().tick(), ocean.world().time());
+        let mut inbox: BTreeMap<VehicleId, Vec<(VehicleId, LinkMsg)>> = BTreeMap::new();
+        for d in ocean.deliver(now) {
+            inbox.entry(d.dst).or_default().push((d.src, d.msg));
         }
         let mut take = |id: VehicleId| inbox.remove(&id).unwrap_or_default();
         let mut outboxes: Vec<(VehicleId, Outbox)> = Vec::with_capacity(ids.len());
@@ -120,18 +271,7 @@ pub fn run_episode(spec: &EpisodeSpec) -> EpisodeResult {
         ));
         for (f, usv) in usvs.iter_mut().enumerate() {
             let id = VehicleId::Usv { f: f as u8 };
-            let msgs = take(id);
-            for (_, m) in &msgs {
-                if let LinkMsg::Report(r) = m {
-                    if r.kappa[0] > 0.5 {
-                        detections.push((
-                            now,
-                            [r.kappa[1] as f64, r.kappa[2] as f64, r.kappa[3] as f64],
-                        ));
-                    }
-                }
-            }
-            outboxes.push((id, usv.step(tick, &sensing.usvs[f], &msgs)));
+            outboxes.push((id, usv.step(tick, &sensing.usvs[f], &take(id))));
             estimates[f].push(usv.estimate());
             for k in 0..UUVS_PER_FORMATION {
                 let u = &mut uuvs[f * UUVS_PER_FORMATION + k];
@@ -145,42 +285,15 @@ pub fn run_episode(spec: &EpisodeSpec) -> EpisodeResult {
         let mut commands: Vec<Command> = Vec::with_capacity(outboxes.len());
         for (src, out) in outboxes {
             for o in out.frames {
-                let Some(link) = link_between(src, o.dst) else {
-                    continue;
-                };
-                emu.submit(Frame {
-                    link,
-                    src,
-                    dst: o.dst,
-                    send_time: now,
-                    src_pos: world.position(src),
-                    dst_pos: world.position(o.dst),
-                    payload: wire::encode_link(tick, src, &o.msg),
-                });
+                ocean.submit(src, o.dst, wire::encode_link(tick, src, &o.msg));
             }
             commands.push(out.command);
         }
-        world.advance(&commands);
+        ocean.advance(&commands);
     }
-    let found: Option<Found> = world.found();
-    let stats = emu.stats();
-    EpisodeResult {
-        seed: spec.seed,
-        planner: spec.planner.name().to_string(),
-        success: found.is_some(),
-        time: found.map_or(world.time(), |f| f.time),
-        found_by: found.map(|f| f.uuv.to_string()),
-        ticks: world.tick(),
-        uuv_distances: world.uuv_distances(),
-        links: [hhma_links::Link::Acoustic, hhma_links::Link::Rf]
-            .into_iter()
-            .map(|l| (l.as_str().to_string(), stats.link(l).report()))
-            .collect(),
-        undecodable,
-        trace,
-        detections,
-        estimates,
-    }
+    let mut result = ocean.finish();
+    result.estimates = estimates;
+    result
 }
 
 #[cfg(test)]
@@ -279,6 +392,14 @@ mod tests {
             a.success,
             "the oracle still finds the target through 30 % loss"
         );
+    }
+
+    #[test]
+    fn digest_tells_episodes_apart() {
+        let a = run(PlannerKind::Parallel, Motion::Kinematic, 3);
+        let b = run(PlannerKind::Parallel, Motion::Kinematic, 4);
+        assert_eq!(a.digest.len(), 64, "{}", a.digest);
+        assert_ne!(a.digest, b.digest);
     }
 
     #[test]

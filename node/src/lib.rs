@@ -1,0 +1,61 @@
+//! hhma-node: the Zenoh side of the rehearsal (design.md "Zenoh").
+//!
+//! The sans-IO pieces stay where they are — [`hhma_agents::mission::Ocean`] owns the
+//! world and the frame emulator, the vehicle computers live in `hhma-agents` — and
+//! this crate only moves their inputs and outputs over Zenoh key expressions:
+//!
+//! * [`sim`]: the `hhma-sim` node (router by default), publishing the clock, each
+//!   vehicle's sensors and the emulated link deliveries, collecting actuators and
+//!   transmitted frames, under a `lockstep` or `realtime` clock;
+//! * [`agent`]: the `hhma-uuv`, `hhma-usv` and `hhma-uav` adapters around the
+//!   vehicle computers;
+//! * [`session`], [`tags`], [`inbox`], [`drops`]: the shared plumbing (session
+//!   configuration, per-message attachments, sample intake, counted drops).
+//!
+//! No IO crate reaches into `hhma-sim`, `hhma-agents` or `hhma-links`: training and
+//! evaluation build without Zenoh.
+
+pub mod agent;
+pub mod drops;
+pub mod inbox;
+pub mod session;
+pub mod signal;
+pub mod sim;
+pub mod tags;
+
+/// Bad usage or configuration: binaries exit with code 2 and one line.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+/// Wraps a message as a [`UsageError`].
+pub fn usage(e: impl std::fmt::Display) -> anyhow::Error {
+    UsageError(e.to_string()).into()
+}
+
+/// Maps a node's result to its exit code: 0 success, 2 bad usage, 1 anything else,
+/// printing the error chain on one line.
+pub fn exit_code(result: anyhow::Result<()>) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) if e.is::<UsageError>() => {
+            eprintln!("error: {e}");
+            std::process::ExitCode::from(2)
+        }
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::from(1)
+        }
+    }
+}
+
+/// Logging to stderr, filtered by `RUST_LOG` (default: warnings, and info from
+/// hhma itself). Zenoh logs through `tracing` too.
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,hhma_node=info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}

@@ -1,0 +1,95 @@
+//! Opening a node's Zenoh session from its command-line flags.
+//!
+//! Without `--zenoh-config`, a node gets a configuration fit for the rehearsal:
+//! multicast scouting off (runs on one machine never find each other by accident),
+//! explicit endpoints, and quick reconnection. With a file, the file is the
+//! configuration (TLS, ACL, scouting…) and only `--connect`/`--listen` given on the
+//! command line are applied on top.
+
+use crate::usage;
+use anyhow::{Context, Result};
+use std::path::PathBuf;
+use zenoh::config::WhatAmI;
+use zenoh::Config;
+
+/// Default endpoint of the sim's router.
+pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+
+/// Zenoh flags every node accepts.
+#[derive(Clone, Debug, Default, clap::Args)]
+pub struct ZenohArgs {
+    /// Router (sim node or `zenohd`) to connect to, e.g. tcp/10.0.0.1:7447.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Option<String>,
+    /// Full Zenoh configuration (JSON5): TLS, ACL, scouting, endpoints.
+    #[arg(long, value_name = "FILE.json5")]
+    pub zenoh_config: Option<PathBuf>,
+}
+
+fn insert(cfg: &mut Config, key: &str, value: &str) -> Result<()> {
+    cfg.insert_json5(key, value)
+        .map_err(|e| anyhow::anyhow!("zenoh config key '{key}' = {value}: {e}"))
+}
+
+fn endpoint_list(endpoint: &str) -> Result<String> {
+    // Parsing catches a malformed endpoint here, with the flag's name, rather than
+    // as an opaque error from inside the session.
+    endpoint.parse::<zenoh::config::EndPoint>().map_err(|e| {
+        usage(format!(
+            "'{endpoint}' is not a Zenoh endpoint (like {DEFAULT_ENDPOINT}): {e}"
+        ))
+    })?;
+    Ok(serde_json::to_string(&[endpoint])?)
+}
+
+/// The session configuration of a node.
+///
+/// `mode` applies when no file is given. `listen` is set for a router; clients get
+/// `args.connect` (or the default endpoint) and wait for their router forever.
+pub fn config(args: &ZenohArgs, mode: WhatAmI, listen: Option<&str>) -> Result<Config> {
+    let mut cfg = match &args.zenoh_config {
+        Some(file) => Config::from_file(file).map_err(|e| {
+            usage(format!(
+                "{}: not a usable Zenoh configuration (JSON5 expected): {e}",
+                file.display()
+            ))
+        })?,
+        None => {
+            let mut c = Config::default();
+            insert(&mut c, "mode", &serde_json::to_string(&mode.to_str())?)?;
+            insert(&mut c, "scouting/multicast/enabled", "false")?;
+            // Clients retry their router forever, 100 ms at first: agents started
+            // before the sim, or outliving a sim restart, join as soon as it is up.
+            insert(&mut c, "connect/timeout_ms", "-1")?;
+            insert(&mut c, "connect/exit_on_failure", "false")?;
+            insert(
+                &mut c,
+                "connect/retry",
+                "{period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2}",
+            )?;
+            if mode == WhatAmI::Client && args.connect.is_none() {
+                insert(
+                    &mut c,
+                    "connect/endpoints",
+                    &endpoint_list(DEFAULT_ENDPOINT)?,
+                )?;
+            }
+            c
+        }
+    };
+    if let Some(ep) = &args.connect {
+        insert(&mut cfg, "connect/endpoints", &endpoint_list(ep)?)?;
+    }
+    if let Some(ep) = listen {
+        insert(&mut cfg, "listen/endpoints", &endpoint_list(ep)?)?;
+    }
+    Ok(cfg)
+}
+
+/// Opens the session, naming the endpoints in the error.
+pub async fn open(cfg: Config, what: &str) -> Result<zenoh::Session> {
+    zenoh::open(cfg)
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .with_context(|| format!("opening the Zenoh session of {what}"))
+}

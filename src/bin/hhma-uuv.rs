@@ -1,0 +1,5 @@
+//! `hhma-uuv`: the UUV computer as a Zenoh agent (see `hhma_node::agent`).
+
+fn main() -> std::process::ExitCode {
+    hhma_node::agent::main(hhma_node::agent::Role::Uuv)
+}

@@ -1,0 +1,356 @@
+//! `hhma run`: the rehearsal — the sim and one process per vehicle on loopback,
+//! talking only through Zenoh — or, with `--in-process`, the same episodes without
+//! Zenoh. Both print the same summary and end with the same JSON.
+
+use crate::usage;
+use anyhow::{Context, Result};
+use hhma_agents::mission::{run_episode, EpisodeResult, EpisodeSpec, Ocean};
+use hhma_agents::planner::PlannerKind;
+use hhma_links::VehicleId;
+use hhma_node::drops::Drops;
+use hhma_node::sim::{ClockMode, RealtimeStats, SimEpisode, SimLine};
+use hhma_sim::config::Scenario;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader, IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+/// One episode of a run, whatever the transport.
+#[derive(Clone, Debug, Serialize)]
+pub struct RunEpisode {
+    /// The mission loop's summary (digest included): equal across transports.
+    pub result: EpisodeResult,
+    /// Ticks each vehicle missed (Zenoh only; empty in-process).
+    pub misses: BTreeMap<String, u64>,
+    /// Real time: actuator messages applied a tick late.
+    pub late: u64,
+    /// Messages the sim dropped (Zenoh only).
+    pub dropped: Drops,
+    pub ticks_per_s: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub realtime: Option<RealtimeStats>,
+}
+
+/// The last line of `hhma run --json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct RunSummary {
+    /// `zenoh` or `in-process`.
+    pub transport: &'static str,
+    pub clock: &'static str,
+    pub episodes: Vec<RunEpisode>,
+    /// Processes that exited before they were told to (name and status).
+    pub died: Vec<String>,
+}
+
+/// What `hhma run` was asked to do, resolved.
+pub struct RunPlan<'a> {
+    pub scenario: &'a Scenario,
+    pub planner: PlannerKind,
+    pub seed: u64,
+    pub episodes: u64,
+    pub clock: ClockMode,
+    pub speed: f64,
+    pub tick_timeout: f64,
+    pub out: &'a Path,
+}
+
+fn clock_name(c: ClockMode) -> &'static str {
+    match c {
+        ClockMode::Lockstep => "lockstep",
+        ClockMode::Realtime => "realtime",
+    }
+}
+
+/// Runs the episodes in this process.
+pub fn in_process(plan: &RunPlan) -> RunSummary {
+    let episodes = (0..plan.episodes)
+        .map(|i| {
+            let started = Instant::now();
+            let result = run_episode(&EpisodeSpec {
+                scenario: plan.scenario,
+                planner: plan.planner,
+                seed: plan.seed + i,
+                record: true,
+            });
+            let ticks_per_s = result.ticks as f64 / started.elapsed().as_secs_f64().max(1e-9);
+            RunEpisode {
+                result,
+                misses: BTreeMap::new(),
+                late: 0,
+                dropped: Drops::default(),
+                ticks_per_s,
+                realtime: None,
+            }
+        })
+        .collect();
+    RunSummary {
+        transport: "in-process",
+        clock: "lockstep",
+        episodes,
+        died: Vec::new(),
+    }
+}
+
+/// A free TCP port on loopback (bound, read, released: the sim binds it next).
+fn free_port() -> Result<u16> {
+    let l =
+        std::net::TcpListener::bind("127.0.0.1:0").context("finding a free port on 127.0.0.1")?;
+    Ok(l.local_addr()?.port())
+}
+
+/// A sibling binary of this executable (cargo puts all of a workspace's
+/// binaries in one directory).
+fn sibling(name: &str) -> Result<PathBuf> {
+    let me = std::env::current_exe().context("locating the hhma executable")?;
+    let p = me.with_file_name(name);
+    if !p.is_file() {
+        anyhow::bail!(
+            "{} not found next to {} (build every binary: cargo build --workspace)",
+            p.display(),
+            me.display()
+        );
+    }
+    Ok(p)
+}
+
+struct Proc {
+    name: String,
+    child: Child,
+}
+
+fn terminate(p: &mut Proc) {
+    let pid = p.child.id() as libc::pid_t;
+    // SAFETY: kill(2) on the pid of a child we own and have not reaped.
+    unsafe {
+        libc::kill(pid, libc::SIGTERM);
+    }
+}
+
+/// Waits up to `grace` for `p` to exit, then kills it; returns its exit status.
+fn reap(p: &mut Proc, grace: Duration) -> Option<std::process::ExitStatus> {
+    let until = Instant::now() + grace;
+    loop {
+        match p.child.try_wait() {
+            Ok(Some(s)) => return Some(s),
+            Ok(None) if Instant::now() < until => std::thread::sleep(Duration::from_millis(20)),
+            _ => {
+                let _ = p.child.kill();
+                return p.child.wait().ok();
+            }
+        }
+    }
+}
+
+/// Prints a one-line status, overwriting the previous one on a terminal.
+fn status_line(text: &str) {
+    let mut err = std::io::stderr().lock();
+    if err.is_terminal() {
+        let _ = write!(err, "\r\x1b[2K{text}");
+    } else {
+        let _ = writeln!(err, "{text}");
+    }
+    let _ = err.flush();
+}
+
+/// Runs the episodes over Zenoh: `hhma-sim` (router on a free loopback port) and
+/// one agent process per vehicle.
+pub fn zenoh(plan: &RunPlan) -> Result<RunSummary> {
+    std::fs::create_dir_all(plan.out)
+        .with_context(|| format!("creating {}", plan.out.display()))?;
+    // Agents and sim read the very scenario this process resolved (overrides included).
+    let scenario_file = plan.out.join("scenario.toml");
+    let text = toml::to_string(plan.scenario).context("serialising the scenario")?;
+    std::fs::write(&scenario_file, text)
+        .with_context(|| format!("writing {}", scenario_file.display()))?;
+    let scenario_arg = scenario_file.to_string_lossy().into_owned();
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let run = format!("run{}", std::process::id());
+    let ids: Vec<VehicleId> = Ocean::new(&EpisodeSpec {
+        scenario: plan.scenario,
+        planner: plan.planner,
+        seed: plan.seed,
+        record: false,
+    })
+    .vehicles()
+    .to_vec();
+    let sim_bin = sibling("hhma-sim")?;
+    let agent_bins: Vec<(VehicleId, PathBuf)> = ids
+        .iter()
+        .map(|&v| {
+            let name = match v {
+                VehicleId::Uav => "hhma-uav",
+                VehicleId::Usv { .. } => "hhma-usv",
+                VehicleId::Uuv { .. } => "hhma-uuv",
+            };
+            sibling(name).map(|p| (v, p))
+        })
+        .collect::<Result<_>>()?;
+    let mut sim = Proc {
+        name: "hhma-sim".into(),
+        child: Command::new(&sim_bin)
+            .args(["--config", &scenario_arg, "--planner", plan.planner.name()])
+            .args([
+                "--seed",
+                &plan.seed.to_string(),
+                "--episodes",
+                &plan.episodes.to_string(),
+            ])
+            .args(["--run", &run, "--listen", &endpoint, "--trace"])
+            .args(["--tick-timeout", &plan.tick_timeout.to_string()])
+            .args([
+                "--clock",
+                clock_name(plan.clock),
+                "--speed",
+                &plan.speed.to_string(),
+            ])
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .spawn()
+            .with_context(|| format!("starting {}", sim_bin.display()))?,
+    };
+    let (tx, lines) = mpsc::channel::<Result<SimLine, String>>();
+    let stdout = sim.child.stdout.take().context("the sim's stdout")?;
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines() {
+            let Ok(line) = line else { break };
+            let parsed = serde_json::from_str::<SimLine>(&line).map_err(|e| format!("{e}: {line}"));
+            if tx.send(parsed).is_err() {
+                break;
+            }
+        }
+    });
+    let ready_by = Instant::now() + Duration::from_secs(60);
+    loop {
+        match lines.recv_timeout(ready_by.saturating_duration_since(Instant::now())) {
+            Ok(Ok(SimLine::Ready { .. })) => break,
+            Ok(Ok(_)) => {}
+            Ok(Err(e)) => anyhow::bail!("hhma-sim printed a line that is not a SimLine: {e}"),
+            Err(_) => {
+                terminate(&mut sim);
+                let status = reap(&mut sim, Duration::from_secs(5));
+                anyhow::bail!(
+                    "hhma-sim did not become ready on {endpoint} (exit status {status:?})"
+                );
+            }
+        }
+    }
+    let mut agents = Vec::new();
+    for (v, bin) in &agent_bins {
+        let mut cmd = Command::new(bin);
+        cmd.args(["--id", &v.to_string(), "--config", &scenario_arg])
+            .args(["--run", &run, "--connect", &endpoint])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null());
+        if matches!(v, VehicleId::Usv { .. }) {
+            cmd.args(["--planner", plan.planner.name()]);
+        }
+        let child = cmd
+            .spawn()
+            .with_context(|| format!("starting {}", bin.display()));
+        match child {
+            Ok(child) => agents.push(Proc {
+                name: format!(
+                    "{} {v}",
+                    bin.file_name()
+                        .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+                ),
+                child,
+            }),
+            Err(e) => {
+                for a in agents.iter_mut().chain(std::iter::once(&mut sim)) {
+                    terminate(a);
+                    reap(a, Duration::from_secs(5));
+                }
+                return Err(e);
+            }
+        }
+    }
+    let mut died = Vec::new();
+    let mut episodes = Vec::new();
+    let mut sim_error = None;
+    loop {
+        match lines.recv_timeout(Duration::from_millis(200)) {
+            Ok(Ok(SimLine::Status(s))) => status_line(&format!(
+                "episode {} seed {} · tick {} (t = {:.0} s) · {}/{} vehicles live · {} misses · {} dropped · {:.0} ticks/s",
+                s.episode, s.seed, s.tick, s.time, s.live, s.vehicles, s.misses, s.dropped, s.ticks_per_s
+            )),
+            Ok(Ok(SimLine::Episode(ep))) => {
+                status_line("");
+                episodes.push(*ep);
+            }
+            Ok(Ok(SimLine::Ready { .. })) => {}
+            Ok(Err(e)) => sim_error = Some(format!("hhma-sim printed a line that is not a SimLine: {e}")),
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            Err(mpsc::RecvTimeoutError::Disconnected) => break,
+        }
+        for a in agents.iter_mut() {
+            if let Ok(Some(status)) = a.child.try_wait() {
+                if !died.iter().any(|d: &String| d.starts_with(&a.name)) {
+                    died.push(format!("{} exited early ({status})", a.name));
+                    tracing::warn!("{} exited early ({status})", a.name);
+                }
+            }
+        }
+    }
+    let sim_status = reap(&mut sim, Duration::from_secs(10));
+    for a in agents.iter_mut() {
+        terminate(a);
+    }
+    for a in agents.iter_mut() {
+        let already = died.iter().any(|d| d.starts_with(&a.name));
+        match reap(a, Duration::from_secs(10)) {
+            Some(s) if s.success() || already => {}
+            s => died.push(format!("{} failed at shutdown ({s:?})", a.name)),
+        }
+    }
+    if !sim_status.is_some_and(|s| s.success()) {
+        died.push(format!("hhma-sim failed ({sim_status:?})"));
+    }
+    if let Some(e) = sim_error {
+        died.push(e);
+    }
+    Ok(RunSummary {
+        transport: "zenoh",
+        clock: clock_name(plan.clock),
+        episodes: episodes.into_iter().map(into_run_episode).collect(),
+        died,
+    })
+}
+
+fn into_run_episode(ep: SimEpisode) -> RunEpisode {
+    let mut result = ep.result;
+    result.trace = ep.trace.unwrap_or_default();
+    RunEpisode {
+        result,
+        misses: ep.misses,
+        late: ep.late,
+        dropped: ep.dropped,
+        ticks_per_s: ep.ticks_per_s,
+        realtime: ep.realtime,
+    }
+}
+
+/// Bad `hhma run` values, before anything starts.
+pub fn check(plan: &RunPlan, in_process: bool) -> Result<()> {
+    let (episodes, tick_timeout, speed) = (plan.episodes, plan.tick_timeout, plan.speed);
+    if in_process && plan.clock == ClockMode::Realtime {
+        return Err(usage(
+            "--in-process runs lockstep only: drop --clock realtime",
+        ));
+    }
+    if !(speed.is_finite() && speed > 0.0) {
+        return Err(usage(format!("--speed {speed}: expected a factor > 0")));
+    }
+    if episodes == 0 {
+        return Err(usage("--episodes must be at least 1"));
+    }
+    if !(tick_timeout.is_finite() && tick_timeout > 0.0) {
+        return Err(usage(format!(
+            "--tick-timeout {tick_timeout}: expected seconds > 0"
+        )));
+    }
+    Ok(())
+}
