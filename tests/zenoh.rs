@@ -376,12 +376,12 @@ fn a_killed_uuv_is_counted_missing_and_a_restarted_one_rejoins() {
         .iter()
         .map(|(id, bin)| Some(agent(id, bin, &cfg, run, &ep)))
         .collect();
-    let status = |sim: &Node| loop {
+    let status = |sim: &Node| {
         let v = sim.next_json(Duration::from_secs(120));
-        if let Some(s) = v.get("status") {
-            return s.clone();
+        match v.get("status") {
+            Some(s) => s.clone(),
+            None => panic!("episode ended before the test acted: {v}"),
         }
-        panic!("episode ended before the test acted: {v}");
     };
     while status(&sim)["tick"].as_u64().unwrap() < 100 {}
     let mut victim = agents[3].take().unwrap();

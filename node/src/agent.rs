@@ -111,7 +111,8 @@ pub struct AgentReport {
 
 enum Computer {
     Uuv(UuvComputer),
-    Usv(UsvComputer),
+    /// Boxed: the USV computer is several times the others' size.
+    Usv(Box<UsvComputer>),
     Uav(UavComputer),
 }
 
@@ -415,7 +416,13 @@ async fn run(role: Role, args: AgentArgs, planner: Option<String>) -> Result<()>
         (Role::Usv, VehicleId::Usv { f }) => {
             let name = planner.unwrap_or_else(|| "oracle".to_string());
             let kind: PlannerKind = name.parse().map_err(usage)?;
-            Box::new(move || Computer::Usv(UsvComputer::new(f, &sc, kind.build(&sc, f as usize))))
+            Box::new(move || {
+                Computer::Usv(Box::new(UsvComputer::new(
+                    f,
+                    &sc,
+                    kind.build(&sc, f as usize),
+                )))
+            })
         }
         (Role::Uuv, _) => Box::new(move || Computer::Uuv(UuvComputer::new(id, &sc, None))),
         _ => Box::new(move || Computer::Uav(UavComputer::new(&sc))),
