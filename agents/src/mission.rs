@@ -6,6 +6,10 @@
 //! order; their frames are submitted to the emulator at the current time (so even an
 //! ideal link delivers them at the next tick, as it would between separate
 //! processes); the world advances by the commands.
+//!
+//! The ocean's half of that tick (sense, deliver, submit, advance, and the episode's
+//! bookkeeping) is [`Ocean`], shared with the Zenoh sim node, so the distributed
+//! rehearsal runs the very same code and reproduces this loop bit for bit.
 
 use crate::control::{GeometricController, MovingController, PolicyController};
 use crate::outbox::{link_between, Outbox};
@@ -20,7 +24,7 @@ use hhma_links::wire::{self, Body, Envelope};
 use hhma_links::{Frame, FrameEmulator, VehicleId};
 use hhma_sim::config::Scenario;
 use hhma_sim::world::{Found, Sensing, Snapshot, Starts, World, UUVS_PER_FORMATION};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// What to run.
@@ -37,7 +41,7 @@ pub struct EpisodeSpec<'a> {
 }
 
 /// The outcome of one episode.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct EpisodeResult {
     pub seed: u64,
     pub planner: String,
@@ -52,15 +56,21 @@ pub struct EpisodeResult {
     pub links: BTreeMap<String, LinkReport>,
     /// Link frames that arrived but could not be decoded.
     pub undecodable: u64,
+    /// BLAKE3 (hex) over every vehicle's and the target's true state at every tick:
+    /// two transports ran the same episode iff their digests agree.
+    pub digest: String,
     /// Policy actions (NaN, infinite, out of contract, failed) replaced by a
-    /// safe default, over all vehicles.
+    /// safe default, over all vehicles (in-process: over Zenoh they are
+    /// counted in the agent processes).
+    #[serde(default)]
     pub policy_fallbacks: u64,
     #[serde(skip)]
     pub trace: Vec<Snapshot>,
     /// Earth-frame sonar detections received by the USVs, with their time.
     #[serde(skip)]
     pub detections: Vec<(f64, [f64; 3])>,
-    /// Each formation's target estimate per tick [x, y, z, r].
+    /// Each formation's target estimate per tick [x, y, z, r] (in-process only: over
+    /// Zenoh the estimates live in the USV processes).
     #[serde(skip)]
     pub estimates: Vec<Vec<[f64; 4]>>,
 }
@@ -74,6 +84,188 @@ fn decode(bytes: &[u8]) -> Option<LinkMsg> {
             ..
         }) => Some(msg),
         _ => None,
+    }
+}
+
+/// One link frame handed to its receiver this tick.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Delivered {
+    pub link: hhma_links::Link,
+    pub src: VehicleId,
+    pub dst: VehicleId,
+    /// The encoded envelope as the sender produced it (the Zenoh sim forwards it).
+    pub payload: Vec<u8>,
+    /// Its decoded message (the in-process loop hands it to the computer).
+    pub msg: LinkMsg,
+    /// Emulated arrival time (s): a real-time node publishes it then.
+    pub at: f64,
+}
+
+/// The ocean's side of the mission loop: the world, the link emulator and the
+/// episode's records. Both transports drive it in the same order per tick —
+/// [`Ocean::sense`], [`Ocean::deliver`], the computers, [`Ocean::submit`] for each
+/// frame in vehicle order, [`Ocean::advance`] — which is what makes a lockstep
+/// episode over Zenoh identical to the in-process one.
+pub struct Ocean {
+    world: World,
+    emu: FrameEmulator,
+    ids: Vec<VehicleId>,
+    spec_seed: u64,
+    planner: String,
+    record: bool,
+    undecodable: u64,
+    trace: Vec<Snapshot>,
+    detections: Vec<(f64, [f64; 3])>,
+    digest: blake3::Hasher,
+}
+
+impl Ocean {
+    /// The episode's world (starts as the planner prescribes) and emulator.
+    pub fn new(spec: &EpisodeSpec) -> Self {
+        let p = spec.planner;
+        let sc = spec.scenario;
+        Ocean::with(
+            sc,
+            spec.seed,
+            p.name(),
+            &p.starts(sc),
+            p.needs_oracle(),
+            spec.record,
+        )
+    }
+
+    /// The world of `seed` with `starts` (and the true target handed to the
+    /// USVs when `oracle`), for the method named `planner`.
+    pub fn with(
+        sc: &Scenario,
+        seed: u64,
+        planner: &str,
+        starts: &Starts,
+        oracle: bool,
+        record: bool,
+    ) -> Self {
+        let world = World::new(sc, seed, starts, oracle);
+        Ocean {
+            ids: world.vehicles(),
+            world,
+            emu: FrameEmulator::new(&sc.links, seed),
+            spec_seed: seed,
+            planner: planner.to_string(),
+            record,
+            undecodable: 0,
+            trace: Vec::new(),
+            detections: Vec::new(),
+            digest: blake3::Hasher::new(),
+        }
+    }
+
+    /// Every vehicle in the fixed processing order (commands go in this order).
+    pub fn vehicles(&self) -> &[VehicleId] {
+        &self.ids
+    }
+
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Senses the current tick, folds the true state into the digest (and the trace
+    /// when recording); `None` once the episode is over (that last state is hashed
+    /// too).
+    pub fn sense(&mut self) -> Option<Sensing> {
+        let sensing = self.world.sense();
+        let snap = self.world.snapshot();
+        // postcard writes every f64 as its 8 little-endian bytes: the digest sees
+        // the exact bits.
+        postcard::to_io(&snap, &mut self.digest)
+            .expect("postcard serialisation into a hasher cannot fail");
+        if self.record {
+            self.trace.push(snap);
+        }
+        (!self.world.done()).then_some(sensing)
+    }
+
+    /// Frames due by `now`, in the emulator's order (arrival time, submit order).
+    /// Undecodable payloads are counted and withheld; sonar detections reported to
+    /// a USV are recorded for the plots.
+    pub fn deliver(&mut self, now: f64) -> Vec<Delivered> {
+        let mut out = Vec::new();
+        for d in self.emu.due(now) {
+            let Some(msg) = decode(&d.frame.payload) else {
+                self.undecodable += 1;
+                continue;
+            };
+            if let (VehicleId::Usv { .. }, LinkMsg::Report(r)) = (d.frame.dst, &msg) {
+                if r.kappa[0] > 0.5 {
+                    self.detections.push((
+                        now,
+                        [r.kappa[1] as f64, r.kappa[2] as f64, r.kappa[3] as f64],
+                    ));
+                }
+            }
+            out.push(Delivered {
+                link: d.frame.link,
+                src: d.frame.src,
+                dst: d.frame.dst,
+                payload: d.frame.payload,
+                msg,
+                at: d.at,
+            });
+        }
+        out
+    }
+
+    /// Arrival time of the next queued frame (a real-time node sleeps until then).
+    pub fn next_due(&self) -> Option<f64> {
+        self.emu.next_due()
+    }
+
+    /// Submits one encoded frame from `src` to `dst` at the current time. Returns
+    /// false (and submits nothing) when no link joins the two vehicles.
+    pub fn submit(&mut self, src: VehicleId, dst: VehicleId, payload: Vec<u8>) -> bool {
+        let Some(link) = link_between(src, dst) else {
+            return false;
+        };
+        self.emu.submit(Frame {
+            link,
+            src,
+            dst,
+            send_time: self.world.time(),
+            src_pos: self.world.position(src),
+            dst_pos: self.world.position(dst),
+            payload,
+        });
+        true
+    }
+
+    /// Applies one command per vehicle, in [`Ocean::vehicles`] order, for one dt.
+    pub fn advance(&mut self, commands: &[Command]) {
+        self.world.advance(commands);
+    }
+
+    /// The episode's outcome and counters.
+    pub fn finish(self) -> EpisodeResult {
+        let world = &self.world;
+        let found: Option<Found> = world.found();
+        let stats = self.emu.stats();
+        EpisodeResult {
+            seed: self.spec_seed,
+            planner: self.planner,
+            success: found.is_some(),
+            time: found.map_or(world.time(), |f| f.time),
+            found_by: found.map(|f| f.uuv.to_string()),
+            ticks: world.tick(),
+            uuv_distances: world.uuv_distances(),
+            links: [hhma_links::Link::Acoustic, hhma_links::Link::Rf]
+                .into_iter()
+                .map(|l| (l.as_str().to_string(), stats.link(l).report()))
+                .collect(),
+            undecodable: self.undecodable,
+            digest: self.digest.finalize().to_hex().to_string(),
+            policy_fallbacks: 0,
+            trace: self.trace,
+            detections: self.detections,
+            estimates: Vec::new(),
+        }
     }
 }
 
@@ -91,23 +283,13 @@ pub struct Crew {
     pub controllers: Vec<Option<Box<dyn MovingController>>>,
 }
 
-/// One episode in progress: the world, every vehicle computer and the link
-/// emulator, advanced one tick at a time by [`Mission::step`].
+/// One episode in progress in one process: the [`Ocean`] and every vehicle
+/// computer, advanced one tick at a time by [`Mission::step`].
 pub struct Mission {
-    planner: String,
-    seed: u64,
-    record: bool,
-    world: World,
-    ids: Vec<VehicleId>,
+    ocean: Ocean,
     uav: UavComputer,
     usvs: Vec<UsvComputer>,
     uuvs: Vec<UuvComputer>,
-    emu: FrameEmulator,
-    inbox: BTreeMap<VehicleId, Vec<(VehicleId, LinkMsg)>>,
-    sensing: Option<Sensing>,
-    undecodable: u64,
-    trace: Vec<Snapshot>,
-    detections: Vec<(f64, [f64; 3])>,
     estimates: Vec<Vec<[f64; 4]>>,
 }
 
@@ -115,8 +297,7 @@ impl Mission {
     /// An episode run by `crew`. The trainer uses this to plug in its own
     /// actors; [`Mission::from_spec`] builds the deployed ones.
     pub fn new(sc: &Scenario, seed: u64, crew: Crew, record: bool) -> Self {
-        let world = World::new(sc, seed, &crew.starts, crew.oracle);
-        let ids = world.vehicles();
+        let ocean = Ocean::with(sc, seed, &crew.planner, &crew.starts, crew.oracle, record);
         let usvs: Vec<UsvComputer> = crew
             .planners
             .into_iter()
@@ -124,27 +305,18 @@ impl Mission {
             .map(|(f, p)| UsvComputer::new(f as u8, sc, p))
             .collect();
         let mut controllers = crew.controllers.into_iter();
-        let uuvs = ids
+        let uuvs = ocean
+            .vehicles()
             .iter()
             .filter(|id| matches!(id, VehicleId::Uuv { .. }))
             .map(|id| UuvComputer::new(*id, sc, controllers.next().flatten()))
             .collect();
         Mission {
-            planner: crew.planner,
-            seed,
-            record,
-            ids,
+            ocean,
             uav: UavComputer::new(sc),
             estimates: vec![Vec::new(); usvs.len()],
             usvs,
             uuvs,
-            emu: FrameEmulator::new(&sc.links, seed),
-            inbox: BTreeMap::new(),
-            sensing: None,
-            undecodable: 0,
-            trace: Vec::new(),
-            detections: Vec::new(),
-            world,
         }
     }
 
@@ -182,12 +354,7 @@ impl Mission {
     }
 
     pub fn world(&self) -> &World {
-        &self.world
-    }
-
-    /// What the vehicles sensed at the start of the last tick stepped.
-    pub fn sensing(&self) -> Option<&Sensing> {
-        self.sensing.as_ref()
+        self.ocean.world()
     }
 
     /// Formation `f`'s USV computer.
@@ -195,52 +362,28 @@ impl Mission {
         &self.usvs[f]
     }
 
-    /// One tick: sense (and apply the success rule); deliver the frames due;
-    /// step every computer in the fixed vehicle order; submit their frames at
-    /// the current time (so even an ideal link delivers them at the next tick,
-    /// as between separate processes); advance the world. Returns `false`,
+    /// One tick in [`Ocean`]'s order: sense, deliver, every computer in the
+    /// fixed vehicle order, submit their frames, advance. Returns `false`,
     /// without stepping, once the episode is over.
     pub fn step(&mut self) -> bool {
-        let sensing = self.world.sense();
-        if self.record {
-            self.trace.push(self.world.snapshot());
-        }
-        if self.world.done() {
-            self.sensing = Some(sensing);
+        let Some(sensing) = self.ocean.sense() else {
             return false;
+        };
+        let (tick, now) = (self.ocean.world().tick(), self.ocean.world().time());
+        let mut inbox: BTreeMap<VehicleId, Vec<(VehicleId, LinkMsg)>> = BTreeMap::new();
+        for d in self.ocean.deliver(now) {
+            inbox.entry(d.dst).or_default().push((d.src, d.msg));
         }
-        let (tick, now) = (self.world.tick(), self.world.time());
-        for d in self.emu.due(now) {
-            match decode(&d.frame.payload) {
-                Some(msg) => self
-                    .inbox
-                    .entry(d.frame.dst)
-                    .or_default()
-                    .push((d.frame.src, msg)),
-                None => self.undecodable += 1,
-            }
-        }
-        let inbox = &mut self.inbox;
         let mut take = |id: VehicleId| inbox.remove(&id).unwrap_or_default();
-        let mut outboxes: Vec<(VehicleId, Outbox)> = Vec::with_capacity(self.ids.len());
+        let mut outboxes: Vec<(VehicleId, Outbox)> =
+            Vec::with_capacity(self.ocean.vehicles().len());
         outboxes.push((
             VehicleId::Uav,
             self.uav.step(tick, &sensing.uav, &take(VehicleId::Uav)),
         ));
         for (f, usv) in self.usvs.iter_mut().enumerate() {
             let id = VehicleId::Usv { f: f as u8 };
-            let msgs = take(id);
-            for (_, m) in &msgs {
-                if let LinkMsg::Report(r) = m {
-                    if r.kappa[0] > 0.5 {
-                        self.detections.push((
-                            now,
-                            [r.kappa[1] as f64, r.kappa[2] as f64, r.kappa[3] as f64],
-                        ));
-                    }
-                }
-            }
-            outboxes.push((id, usv.step(tick, &sensing.usvs[f], &msgs)));
+            outboxes.push((id, usv.step(tick, &sensing.usvs[f], &take(id))));
             self.estimates[f].push(usv.estimate());
             for k in 0..UUVS_PER_FORMATION {
                 let n = f * UUVS_PER_FORMATION + k;
@@ -252,51 +395,24 @@ impl Mission {
         let mut commands: Vec<Command> = Vec::with_capacity(outboxes.len());
         for (src, out) in outboxes {
             for o in out.frames {
-                let Some(link) = link_between(src, o.dst) else {
-                    continue;
-                };
-                self.emu.submit(Frame {
-                    link,
-                    src,
-                    dst: o.dst,
-                    send_time: now,
-                    src_pos: self.world.position(src),
-                    dst_pos: self.world.position(o.dst),
-                    payload: wire::encode_link(tick, src, &o.msg),
-                });
+                self.ocean
+                    .submit(src, o.dst, wire::encode_link(tick, src, &o.msg));
             }
             commands.push(out.command);
         }
-        self.sensing = Some(sensing);
-        self.world.advance(&commands);
+        self.ocean.advance(&commands);
         true
     }
 
     /// The episode's outcome (call after [`Mission::step`] returned `false`,
     /// or any time to cut the episode short).
     pub fn finish(self) -> EpisodeResult {
-        let found: Option<Found> = self.world.found();
-        let stats = self.emu.stats();
         let policy_fallbacks = self.usvs.iter().map(UsvComputer::fallbacks).sum::<u64>()
             + self.uuvs.iter().map(UuvComputer::fallbacks).sum::<u64>();
-        EpisodeResult {
-            seed: self.seed,
-            planner: self.planner,
-            success: found.is_some(),
-            time: found.map_or(self.world.time(), |f| f.time),
-            found_by: found.map(|f| f.uuv.to_string()),
-            ticks: self.world.tick(),
-            uuv_distances: self.world.uuv_distances(),
-            links: [hhma_links::Link::Acoustic, hhma_links::Link::Rf]
-                .into_iter()
-                .map(|l| (l.as_str().to_string(), stats.link(l).report()))
-                .collect(),
-            undecodable: self.undecodable,
-            policy_fallbacks,
-            trace: self.trace,
-            detections: self.detections,
-            estimates: self.estimates,
-        }
+        let mut result = self.ocean.finish();
+        result.estimates = self.estimates;
+        result.policy_fallbacks = policy_fallbacks;
+        result
     }
 }
 
@@ -412,6 +528,14 @@ mod tests {
             a.success,
             "the oracle still finds the target through 30 % loss"
         );
+    }
+
+    #[test]
+    fn digest_tells_episodes_apart() {
+        let a = run(PlannerKind::Parallel, Motion::Kinematic, 3);
+        let b = run(PlannerKind::Parallel, Motion::Kinematic, 4);
+        assert_eq!(a.digest.len(), 64, "{}", a.digest);
+        assert_ne!(a.digest, b.digest);
     }
 
     #[test]
