@@ -1,23 +1,11 @@
 //! The `hhma` binary as a user runs it: bad input gives exit code 2 and one line
 //! naming the file/key/value; evaluation is deterministic across runs and threads.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn hhma(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_hhma"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("hhma runs")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("hhma-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use common::{hhma, scratch};
+use std::path::Path;
+use std::process::Output;
 
 fn assert_ok(out: &Output) {
     assert!(

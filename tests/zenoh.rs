@@ -4,28 +4,16 @@
 //! counted as missing until its restart rejoins. Nothing here depends on wall-clock
 //! pacing: lockstep waits for every live vehicle, and every wait is generous.
 
+mod common;
+
+use common::{hhma, scratch};
 use hhma_sim::config::Scenario;
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, ChildStdout, Command, Output, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("hhma-zenoh-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn hhma(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_hhma"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("hhma runs")
-}
 
 /// The JSON on the last stdout line of a successful command.
 fn last_json(out: &Output) -> Value {

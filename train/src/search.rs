@@ -55,8 +55,8 @@ use hhma_agents::policy::{export_onnx, Backend, MlpPolicy, Policy, PolicyFiles, 
 use hhma_links::rng::stream;
 use hhma_sim::config::{Motion, Scenario};
 use hhma_sim::geom::Vec3;
-use hhma_sim::sonar::{in_sector, polar};
-use hhma_sim::world::{Starts, World, UUVS_PER_FORMATION};
+use hhma_sim::sonar::{in_sector, polar, SonarConfig};
+use hhma_sim::world::{Snapshot, Starts, World, UUVS_PER_FORMATION};
 use rand::RngCore;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -294,9 +294,7 @@ fn coverage_cells(sc: &Scenario) -> Vec<Vec3> {
 }
 
 /// Marks the cells inside any UUV's sonar sector; returns how many were new.
-fn cover(world: &World, cells: &[Vec3], covered: &mut [bool]) -> usize {
-    let sonar = &world.scenario().sonar;
-    let snap = world.snapshot();
+fn cover(sonar: &SonarConfig, snap: &Snapshot, cells: &[Vec3], covered: &mut [bool]) -> usize {
     let mut new = 0;
     for (cell, seen) in cells.iter().zip(covered.iter_mut()) {
         if !*seen
@@ -313,20 +311,18 @@ fn cover(world: &World, cells: &[Vec3], covered: &mut [bool]) -> usize {
 }
 
 /// Whether any UUV's sonar sector holds the target (noise-free).
-fn target_in_view(world: &World) -> bool {
-    let sonar = &world.scenario().sonar;
-    let target = world.target().pos;
-    world
-        .snapshot()
-        .uuvs
+fn target_in_view(sonar: &SonarConfig, snap: &Snapshot) -> bool {
+    let target = Vec3::from(snap.target);
+    snap.uuvs
         .iter()
         .any(|u| in_sector(sonar, &polar(sonar, u, &target)))
 }
 
-/// (r^E, r^P) of a step, from the world after it and the estimate O^E(t), r^E(t).
-fn rewards(cfg: &SearchRewards, world: &World, estimate: [f64; 4]) -> (f64, f64) {
+/// (r^E, r^P) of a step, from the true state after it and the estimate
+/// O^E(t), r^E(t).
+fn rewards(cfg: &SearchRewards, snap: &Snapshot, estimate: [f64; 4]) -> (f64, f64) {
     let o = Vec3::new(estimate[0], estimate[1], estimate[2]);
-    let target = world.target().pos;
+    let target = Vec3::from(snap.target);
     let d = (o - target).norm();
     let slack = estimate[3] - d;
     let r2 = if slack < 0.0 {
@@ -339,7 +335,6 @@ fn rewards(cfg: &SearchRewards, world: &World, estimate: [f64; 4]) -> (f64, f64)
     let r3 = if d <= 10.0 && slack > 0.0 { 5.0 } else { 0.0 };
     let r_e = 0.7 * (-d / cfg.e2t_max) + 0.3 * r2 + r3;
 
-    let snap = world.snapshot();
     let pos: Vec<Vec3> = snap.uuvs.iter().map(|u| u.position()).collect();
     let goal = if cfg.approach_truth { target } else { o };
     let d_min = pos
@@ -514,13 +509,16 @@ impl SearchEnv {
                 continue;
             };
             let estimate = self.mission.usv(0).estimate();
-            let (r_e, mut r_p) = rewards(&sh.cfg.rewards, self.mission.world(), estimate);
-            if !self.seen && target_in_view(self.mission.world()) {
+            // One snapshot of the state after the step serves every reward term.
+            let snap = self.mission.world().snapshot();
+            let sonar = &sh.sc.sonar;
+            let (r_e, mut r_p) = rewards(&sh.cfg.rewards, &snap, estimate);
+            if !self.seen && target_in_view(sonar, &snap) {
                 self.seen = true;
                 r_p += sh.cfg.rewards.first_detection_bonus;
             }
             if sh.cfg.rewards.coverage_bonus > 0.0 {
-                let new = cover(self.mission.world(), &sh.cells, &mut self.covered);
+                let new = cover(sonar, &snap, &sh.cells, &mut self.covered);
                 r_p += sh.cfg.rewards.coverage_bonus * new as f64 / sh.cells.len() as f64;
             }
             r.e.push(rec_e, before.clone(), r_e);
