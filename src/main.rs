@@ -78,8 +78,8 @@ struct ScenarioArgs {
 /// The policy files (design.md: policies are files with a contract).
 #[derive(Args)]
 struct PolicyArgs {
-    /// π^M for every UUV. Default: models/moving.onnx for the `rl` planner;
-    /// the baselines drive with the geometric controller unless this is given.
+    /// π^M for every UUV. Default: models/moving.onnx for the `rl` and
+    /// `homing` planners; the sweeps drive with the geometric controller unless this is given.
     #[arg(long)]
     moving_policy: Option<PathBuf>,
     /// π^E of the `rl` planner.
@@ -101,7 +101,7 @@ impl PolicyArgs {
             moving: self
                 .moving_policy
                 .clone()
-                .or_else(|| planner.needs_policies().then(shipped_moving)),
+                .or_else(|| planner.drives_with_moving_policy().then(shipped_moving)),
             estimating: self.estimating_policy.clone(),
             planning: self.planning_policy.clone(),
             backend: self.backend,

@@ -1,13 +1,16 @@
 //! Planners: what the USV computer runs to turn its UUVs' reports into MTPs.
 //!
 //! Rule-based sweeps (the paper's Sec. V-C baselines), the `oracle` that knows the
-//! target (the lower bound every method is compared to), and — with the ONNX
-//! policies — the `rl` planner (π^E then π^P).
+//! target (the lower bound every method is compared to), the `homing` rules
+//! (ours: the rl pipeline with hand-written actors, the trainer's teacher) and —
+//! with the ONNX policies — the `rl` planner (π^E then π^P).
 
+mod homing;
 mod oracle;
 mod rl;
 mod sweep;
 
+pub use homing::{HomingEstimator, HomingPlanner};
 pub use oracle::Oracle;
 pub use rl::{blend, RlPlanner};
 pub use sweep::{parallel_path, square_path, Sweep};
@@ -75,12 +78,16 @@ pub enum PlannerKind {
     Oracle,
     /// π^E + Eq. 11 + π^P from ONNX files (paper Sec. IV).
     Rl,
+    /// The same pipeline with the hand-written [`HomingEstimator`] and
+    /// [`HomingPlanner`] (ours, not in the paper).
+    Homing,
 }
 
 impl PlannerKind {
     /// Every planner, in the order of the paper's Table II (then the oracle).
-    pub const ALL: [PlannerKind; 6] = [
+    pub const ALL: [PlannerKind; 7] = [
         PlannerKind::Rl,
+        PlannerKind::Homing,
         PlannerKind::Parallel,
         PlannerKind::DenseParallel,
         PlannerKind::ExtendedSquare,
@@ -96,6 +103,7 @@ impl PlannerKind {
             PlannerKind::DenseExtendedSquare => "dense-extended-square",
             PlannerKind::Oracle => "oracle",
             PlannerKind::Rl => "rl",
+            PlannerKind::Homing => "homing",
         }
     }
 
@@ -110,7 +118,7 @@ impl PlannerKind {
         let xy = match self {
             PlannerKind::Parallel | PlannerKind::DenseParallel => b.parallel_start,
             PlannerKind::ExtendedSquare | PlannerKind::DenseExtendedSquare => b.square_start,
-            PlannerKind::Oracle | PlannerKind::Rl => return Starts::Random,
+            PlannerKind::Oracle | PlannerKind::Rl | PlannerKind::Homing => return Starts::Random,
         };
         let per_formation = sc
             .formations
@@ -130,6 +138,13 @@ impl PlannerKind {
     /// Whether the planner runs the estimating and planning policy files.
     pub fn needs_policies(self) -> bool {
         self == PlannerKind::Rl
+    }
+
+    /// Whether the UUVs drive with π^M by default (the rl pipeline and its
+    /// teacher, which the trainer runs with π^M); the sweeps drive with the
+    /// geometric controller, as the paper's baselines did.
+    pub fn drives_with_moving_policy(self) -> bool {
+        matches!(self, PlannerKind::Rl | PlannerKind::Homing)
     }
 
     /// A planner instance for formation `f` (the `rl` planner loads its two
@@ -159,6 +174,14 @@ impl PlannerKind {
                     [o[0], o[1]],
                 ))
             }
+            PlannerKind::Homing => {
+                let o = sc.formations[f].origin;
+                Box::new(RlPlanner::new(
+                    Box::new(HomingEstimator),
+                    Box::new(HomingPlanner),
+                    [o[0], o[1]],
+                ))
+            }
         })
     }
 }
@@ -171,7 +194,7 @@ impl fmt::Display for PlannerKind {
 
 /// A planner name that does not exist.
 #[derive(Debug, thiserror::Error)]
-#[error("unknown planner '{0}' (expected one of: all, rl, parallel, dense-parallel, extended-square, dense-extended-square, oracle)")]
+#[error("unknown planner '{0}' (expected one of: all, rl, homing, parallel, dense-parallel, extended-square, dense-extended-square, oracle)")]
 pub struct UnknownPlanner(pub String);
 
 impl FromStr for PlannerKind {

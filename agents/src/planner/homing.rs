@@ -1,0 +1,232 @@
+//! The `homing` rule planner: the rl pipeline (estimate, Eq. 11 blend, plan)
+//! with hand-written actors in place of π^E and π^P.
+//!
+//! It is a baseline of ours (not in the paper) and the teacher the search
+//! trainer clones before MPRL fine-tuning: the rules read exactly the
+//! observation vectors the policies read, so whatever they do a policy can
+//! represent.
+//!
+//! - Estimating: a scalar Kalman update. The sonar's Eq. 4 noise multiplies
+//!   each of azimuth A, elevation E and range R by N(0, m²) with
+//!   m = max(|A|/θ_H, |E|/θ_V, R/R_max), so a fix is trusted with a standard
+//!   deviation of m·R·√(1 + A² + E²) (at least 2 m), A and E read back from
+//!   the fix and the reporting UUV's pose, R the farthest range the current
+//!   estimate allows: the noisy reading's own range says little (a Monte Carlo
+//!   of Eq. 4 over the sector gives a median error of 43 m for readings under
+//!   10 m), and trusting short readings pinned early estimates between the
+//!   UUVs and the target. Several fixes in one tick are fused by their
+//!   information. The estimate's radius plays the estimate's standard
+//!   deviation, inflated by a process noise every tick so that the estimate
+//!   keeps following new fixes. Without a fix the estimate relaxes back
+//!   towards the prior (the target region's centre and half-diagonal), so a
+//!   wrong estimate is eventually given up.
+//! - Planning: the UUVs circle the estimated centre on three depth layers,
+//!   each chasing a point a quarter turn ahead of itself on a circle whose
+//!   radius shrinks with the estimate's: a wide sweep while the target is
+//!   unknown, all three converging on the centre once it is.
+
+use crate::actor::Actor;
+use crate::policy::Role;
+use hhma_sim::geom::Vec3;
+use hhma_sim::sonar::{noise_level, polar, SonarConfig};
+use hhma_sim::uuv::UuvState;
+use hhma_sim::world::UUVS_PER_FORMATION;
+/// The estimate the rules relax to without a fix, in the formation frame:
+/// the paper scenario's prior, the target cube's centre and half-diagonal (m).
+const PRIOR: [f32; 4] = [100.0, 100.0, -100.0, 86.6];
+const PRIOR_RADIUS: f32 = PRIOR[3];
+/// Fraction of the gap to the prior radius closed per tick without a fix.
+const RELAX: f32 = 0.02;
+/// The sonar range the fix weights assume (m): Table I.
+const SONAR_RANGE: f32 = 60.0;
+/// The smallest standard deviation a fix is given (m).
+const MIN_SIGMA: f32 = 2.0;
+/// The smallest radius an update may leave (m).
+const MIN_RADIUS: f32 = 2.0;
+/// Variance added to the estimate before each update (m²).
+const PROCESS_NOISE: f32 = 9.0;
+/// The widest sweep circle (m) and how it scales with the estimate radius.
+const MAX_SWEEP: f32 = 35.0;
+const SWEEP_PER_RADIUS: f32 = 0.5;
+/// Depth offsets of the three layers at the prior radius (m), scaled with it.
+const LAYERS: [f32; UUVS_PER_FORMATION] = [30.0, 0.0, -30.0];
+/// How far ahead on the circle each UUV aims (rad).
+const LEAD: f32 = std::f32::consts::FRAC_PI_2;
+
+/// The estimating rule on the π^E observation (31 → 5).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct HomingEstimator;
+
+/// The planning rule on the π^P observation (34 → 9).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct HomingPlanner;
+
+fn clamp_to(role: Role, k: usize, v: f32) -> f32 {
+    v.clamp(role.action_low()[k], role.action_high()[k])
+}
+
+impl HomingEstimator {
+    /// The standard deviation (m) of the fix `u[6..9]` of the UUV whose
+    /// estimating observation slice is `u`, given the estimate `prev`
+    /// (Table I's sonar). The range the noise scales with is not the noisy
+    /// reading's (short readings are as often far targets) but the farthest
+    /// the estimate allows, min(R_max, |O^E − η^U| + r^E).
+    fn fix_sigma(u: &[f32], prev: &[f32]) -> f32 {
+        let f = |k: usize| f64::from(u[k]);
+        let uuv = UuvState {
+            pose: [f(0), f(1), f(2), f(3), f(4)],
+            vel: [0.0; 5],
+        };
+        let sonar = SonarConfig::default();
+        let [a, e, _] = polar(&sonar, &uuv, &Vec3::new(f(6), f(7), f(8)));
+        let to_estimate = (0..3).map(|k| (prev[k] - u[k]).powi(2)).sum::<f32>().sqrt();
+        let range = f64::from((to_estimate + prev[3]).min(SONAR_RANGE));
+        let m = noise_level(&sonar, &[a, e, range]);
+        let sigma = m * range * (1.0 + a * a + e * e).sqrt();
+        (sigma as f32).max(MIN_SIGMA)
+    }
+
+    /// The action [O′, r′, λ] for one observation.
+    pub fn action(obs: &[f32]) -> [f32; 5] {
+        let prev = &obs[27..31];
+        let (mut info, mut sum) = (0.0f32, [0.0f32; 3]);
+        for u in obs[..27].chunks(9) {
+            if u[5] > 0.5 {
+                let fix = [u[6], u[7], u[8]];
+                let w = 1.0 / Self::fix_sigma(u, prev).powi(2);
+                info += w;
+                (0..3).for_each(|k| sum[k] += w * fix[k]);
+            }
+        }
+        let r = prev[3].max(MIN_RADIUS);
+        let raw = if info > 0.0 {
+            let fused = sum.map(|s| s / info);
+            let predicted = r * r + PROCESS_NOISE;
+            let lambda = predicted * info / (predicted * info + 1.0);
+            // r' such that (1 − λ) r + λ r' = √((1 − λ) P), the posterior deviation.
+            let target = ((1.0 - lambda) * predicted).sqrt().max(MIN_RADIUS);
+            let r_new = (target - (1.0 - lambda) * r) / lambda;
+            [fused[0], fused[1], fused[2], r_new, lambda]
+        } else {
+            [PRIOR[0], PRIOR[1], PRIOR[2], PRIOR[3], RELAX]
+        };
+        std::array::from_fn(|k| clamp_to(Role::Estimating, k, raw[k]))
+    }
+}
+
+impl HomingPlanner {
+    /// The action (three MTPs) for one observation.
+    pub fn action(obs: &[f32]) -> [f32; 9] {
+        let e = &obs[30..34];
+        let sweep = (SWEEP_PER_RADIUS * e[3]).min(MAX_SWEEP);
+        let depth = (e[3] / PRIOR_RADIUS).min(1.0);
+        let mut a = [0.0f32; 9];
+        for (i, u) in obs[..30].chunks(10).enumerate() {
+            let phi = (u[1] - e[1]).atan2(u[0] - e[0]) + LEAD;
+            let mtp = [
+                e[0] + sweep * phi.cos(),
+                e[1] + sweep * phi.sin(),
+                e[2] + LAYERS[i] * depth,
+            ];
+            for k in 0..3 {
+                a[3 * i + k] = clamp_to(Role::Planning, 3 * i + k, mtp[k]);
+            }
+        }
+        a
+    }
+}
+
+impl Actor for HomingEstimator {
+    fn act(&mut self, obs: &[f32]) -> Result<Vec<f32>, String> {
+        Ok(Self::action(obs).to_vec())
+    }
+}
+
+impl Actor for HomingPlanner {
+    fn act(&mut self, obs: &[f32]) -> Result<Vec<f32>, String> {
+        Ok(Self::action(obs).to_vec())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn estimating_obs(fixes: [Option<([f32; 3], [f32; 3])>; 3], prev: [f32; 4]) -> Vec<f32> {
+        let mut obs = Vec::new();
+        for f in fixes {
+            match f {
+                Some((p, s)) => obs.extend([p[0], p[1], p[2], 0.0, 0.0, 1.0, s[0], s[1], s[2]]),
+                None => obs.extend([10.0, 10.0, -10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+            }
+        }
+        obs.extend(prev);
+        obs
+    }
+
+    #[test]
+    fn without_a_fix_the_estimate_relaxes_towards_the_prior() {
+        let prev = [120.0, 80.0, -90.0, 10.0];
+        let a = HomingEstimator::action(&estimating_obs([None; 3], prev));
+        let next = crate::planner::blend(prev.map(f64::from), &a);
+        // 2 % of the way to [100, 100, −100, 86.6].
+        let want = [119.6, 80.4, -90.2, 11.532];
+        assert!((0..4).all(|k| (next[k] - want[k]).abs() < 1e-3), "{next:?}");
+    }
+
+    #[test]
+    fn a_first_fix_takes_most_of_the_way_from_the_prior() {
+        let prev = [100.0, 100.0, -100.0, 86.6];
+        let fix = Some(([50.0, 50.0, -50.0], [60.0, 50.0, -50.0]));
+        let a = HomingEstimator::action(&estimating_obs([fix, None, None], prev));
+        let next = crate::planner::blend(prev.map(f64::from), &a);
+        // The prior allows the full 60 m: σ = 60 m, P = 86.6² + 9, λ = P / (P + 3600).
+        let p = 86.6f64.powi(2) + 9.0;
+        let lambda = p / (p + 3600.0);
+        assert!((next[0] - (100.0 - 40.0 * lambda)).abs() < 1e-3, "{next:?}");
+        assert!(
+            (next[3] - ((1.0 - lambda) * p).sqrt()).abs() < 1e-3,
+            "{next:?}"
+        );
+    }
+
+    #[test]
+    fn a_fix_near_a_confident_estimate_is_trusted() {
+        let prev = [62.0, 50.0, -50.0, 3.0];
+        let fix = Some(([50.0, 50.0, -50.0], [60.0, 50.0, -50.0]));
+        let a = HomingEstimator::action(&estimating_obs([fix, None, None], prev));
+        let next = crate::planner::blend(prev.map(f64::from), &a);
+        // Range ≤ 12 + 3 m: m = 0.25, σ = 3.75 m against P = 18 m²: λ = 0.56.
+        let lambda = 18.0 / (18.0 + 3.75f64.powi(2));
+        assert!((next[0] - (62.0 - 2.0 * lambda)).abs() < 1e-3, "{next:?}");
+    }
+
+    #[test]
+    fn a_far_fix_moves_a_confident_estimate_only_a_little() {
+        let prev = [100.0, 100.0, -100.0, 5.0];
+        let fix = Some(([40.0, 100.0, -100.0], [95.0, 100.0, -100.0]));
+        let a = HomingEstimator::action(&estimating_obs([None, fix, None], prev));
+        let next = crate::planner::blend(prev.map(f64::from), &a);
+        // 60 m from the estimate: σ = 60 m against P = 34 m²: λ ≈ 0.01.
+        assert!(next[0] > 99.9 && next[0] < 100.0, "{next:?}");
+    }
+
+    #[test]
+    fn the_sweep_circles_the_estimate_and_collapses_on_a_sure_one() {
+        let mut obs = vec![0.0f32; 34];
+        obs[..3].copy_from_slice(&[150.0, 100.0, -100.0]);
+        obs[10..13].copy_from_slice(&[100.0, 150.0, -100.0]);
+        obs[20..23].copy_from_slice(&[50.0, 100.0, -100.0]);
+        obs[30..34].copy_from_slice(&[100.0, 100.0, -100.0, 86.6]);
+        let a = HomingPlanner::action(&obs);
+        // UUV 1 east of the centre aims a quarter turn ahead: north, 35 m out, 30 m up.
+        assert!((a[0] - 100.0).abs() < 1e-3 && (a[1] - 135.0).abs() < 1e-3);
+        assert!((a[2] + 70.0).abs() < 1e-3 && (a[8] + 130.0).abs() < 1e-3);
+        obs[33] = 2.0;
+        let a = HomingPlanner::action(&obs);
+        for m in a.chunks(3) {
+            let d = ((m[0] - 100.0).powi(2) + (m[1] - 100.0).powi(2)).sqrt();
+            assert!(d <= 1.0 + 1e-4 && (m[2] + 100.0).abs() < 1.0, "{a:?}");
+        }
+    }
+}
