@@ -49,6 +49,10 @@ pub struct TrainArgs {
     /// π^M the search runs with (search only).
     #[arg(long, default_value = "models/moving.onnx")]
     moving_policy: PathBuf,
+    /// Ticks of cloning the `homing` rules before MPRL (search only; default:
+    /// the preset's — 500 000 for `default`, 0 for `paper`).
+    #[arg(long)]
+    clone_steps: Option<u64>,
     /// Evaluation episodes after training (default: the preset's, 1000).
     #[arg(long)]
     eval_episodes: Option<u64>,
@@ -92,6 +96,9 @@ pub fn run(a: TrainArgs) -> Result<()> {
             if a.links.is_some() {
                 return Err(usage("--links applies to `hhma train search` only: π^M is trained on one UUV, without links"));
             }
+            if a.clone_steps.is_some() {
+                return Err(usage("--clone-steps applies to `hhma train search` only: π^M has no teacher"));
+            }
             let mut cfg = MovingTrainConfig::preset(preset);
             cfg.env.limits = sc.uuv.clone();
             cfg.seed = a.seed;
@@ -122,6 +129,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
             cfg.ppo.n_envs = a.envs.unwrap_or(cfg.ppo.n_envs);
             cfg.eval_episodes = a.eval_episodes.unwrap_or(cfg.eval_episodes);
             cfg.moving_policy = a.moving_policy.clone();
+            cfg.clone_steps = a.clone_steps.unwrap_or(cfg.clone_steps);
             let rep = search::train(&sc, &cfg, &opts, &mut search::progress_bar(cfg.total_steps))?;
             println!(
                 "search policies: success {:.2} % of {} episodes, mean search time {} s; {} steps in {:.0} s (rollout {:.0} steps/s, update {:.0} samples/s); wrote {}/{{{},{}}}",

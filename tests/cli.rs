@@ -287,6 +287,8 @@ fn short_training_runs_write_policies_that_inspect_accepts_and_repeat_bit_for_bi
             "2",
             "--eval-episodes",
             "2",
+            "--clone-steps",
+            "1024",
             "--links",
             "lossy",
             "--moving-policy",
@@ -306,6 +308,52 @@ fn short_training_runs_write_policies_that_inspect_accepts_and_repeat_bit_for_bi
     let card: serde_json::Value =
         serde_json::from_slice(&std::fs::read(d.join("s1/card.json")).unwrap()).unwrap();
     assert_eq!(card["eval"]["episodes"], 2);
+    let curves = std::fs::read_to_string(d.join("s1/curves.csv")).unwrap();
+    let phases: Vec<&str> = curves
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).unwrap())
+        .collect();
+    assert_eq!(phases, ["clone", "clone", "mprl", "mprl"], "{curves}");
+}
+
+/// Cloning the `homing` rules for 32 k ticks must fit them: both cloning
+/// losses fall by half and the cloned pair already finds most targets.
+#[test]
+fn cloning_the_homing_rules_fits_them() {
+    let d = scratch("clone");
+    let out = d.join("run");
+    assert_ok(&hhma(&[
+        "train",
+        "search",
+        "--steps",
+        "32768",
+        "--envs",
+        "4",
+        "--eval-episodes",
+        "20",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let curves = std::fs::read_to_string(out.join("curves.csv")).unwrap();
+    let header: Vec<&str> = curves.lines().next().unwrap().split(',').collect();
+    let column = |name: &str| -> Vec<f64> {
+        let k = header.iter().position(|h| *h == name).unwrap();
+        curves
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(k).unwrap().parse().unwrap())
+            .collect()
+    };
+    for role in ["estimating", "planning"] {
+        let loss = column(&format!("policy_loss_{role}"));
+        let (first, last) = (loss[0], loss[loss.len() - 1]);
+        assert!(last < 0.5 * first, "{role} cloning loss {first} → {last}");
+    }
+    let card: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("card.json")).unwrap()).unwrap();
+    let rate = card["eval"]["success_rate"].as_f64().unwrap();
+    assert!(rate >= 0.5, "success {rate} after cloning");
 }
 
 #[test]

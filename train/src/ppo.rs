@@ -633,6 +633,18 @@ fn minibatch_step(
     let loss = ((&policy_loss + value_loss.affine(cfg.vf_coef, 0.0)?)?
         - entropy.affine(cfg.ent_coef, 0.0)?)?;
 
+    descend(net, adam, cfg, &loss)?;
+    // Approximate KL(old‖new) with the low-variance estimator (r − 1) − log r.
+    let kl = ((&ratio - 1.0)? - &log_ratio)?
+        .mean_all()?
+        .to_scalar::<f32>()? as f64;
+    let scalar = |t: &Tensor| t.to_scalar::<f32>().map(f64::from);
+    Ok((scalar(&policy_loss)?, scalar(&value_loss)?, kl))
+}
+
+/// One Adam step down `loss`, the gradient's global norm clipped to
+/// `cfg.max_grad_norm`.
+fn descend(net: &ActorCritic, adam: &mut Adam, cfg: &PpoConfig, loss: &Tensor) -> Result<()> {
     let grads = loss.backward()?;
     let vars = net.vars();
     let mut g: Vec<Tensor> = vars
@@ -648,13 +660,54 @@ fn minibatch_step(
         let s = cfg.max_grad_norm / (norm + 1e-6);
         g = g.iter().map(|t| t.affine(s, 0.0)).collect::<Result<_>>()?;
     }
-    adam.step(&vars, &g)?;
-    // Approximate KL(old‖new) with the low-variance estimator (r − 1) − log r.
-    let kl = ((&ratio - 1.0)? - &log_ratio)?
-        .mean_all()?
-        .to_scalar::<f32>()? as f64;
-    let scalar = |t: &Tensor| t.to_scalar::<f32>().map(f64::from);
-    Ok((scalar(&policy_loss)?, scalar(&value_loss)?, kl))
+    adam.step(&vars, &g)
+}
+
+/// Behaviour cloning with the PPO update's loop: `cfg.epochs` passes of
+/// shuffled minibatch steps that pull the actor's squashed mean, as a
+/// fraction of the action range, towards `target` (`[N, act_dim]` in [0, 1])
+/// by mean squared error, and regress the critic on `s.ret` as PPO does, so
+/// the critic is ready when reinforcement learning takes over. σ is left
+/// alone. Fills `stats.policy_loss` (the cloning loss) and `stats.value_loss`.
+pub(crate) fn imitate(
+    net: &ActorCritic,
+    adam: &mut Adam,
+    cfg: &PpoConfig,
+    shuffle: &mut ChaCha8Rng,
+    s: &Samples,
+    target: &Tensor,
+    stats: &mut IterStats,
+) -> Result<()> {
+    let big_n = s.ret.len();
+    let ret = Tensor::from_slice(&s.ret, big_n, &Device::Cpu)?;
+    let mut idx: Vec<u32> = (0..big_n as u32).collect();
+    let (mut cl, mut vl, mut batches) = (0.0, 0.0, 0.0);
+    for _ in 0..cfg.epochs {
+        for i in (1..big_n).rev() {
+            idx.swap(i, shuffle.random_range(0..=i));
+        }
+        for chunk in idx.chunks(cfg.minibatch) {
+            let sel = Tensor::from_slice(chunk, chunk.len(), &Device::Cpu)?;
+            let mu = net.actor.forward(&s.actor_obs.index_select(&sel, 0)?)?;
+            let fraction = mu.tanh()?.affine(0.5, 0.5)?;
+            let clone_loss = (fraction - target.index_select(&sel, 0)?)?
+                .sqr()?
+                .mean_all()?;
+            let v = net
+                .critic
+                .forward(&s.critic_obs.index_select(&sel, 0)?)?
+                .squeeze(1)?;
+            let value_loss = (v - ret.index_select(&sel, 0)?)?.sqr()?.mean_all()?;
+            let loss = (&clone_loss + value_loss.affine(cfg.vf_coef, 0.0)?)?;
+            descend(net, adam, cfg, &loss)?;
+            cl += clone_loss.to_scalar::<f32>()? as f64;
+            vl += value_loss.to_scalar::<f32>()? as f64;
+            batches += 1.0;
+        }
+    }
+    stats.policy_loss = cl / batches;
+    stats.value_loss = vl / batches;
+    Ok(())
 }
 
 impl<E: Env> Checkpoint<E> {

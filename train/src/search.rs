@@ -37,6 +37,13 @@
 //!   sonar sector and `coverage_bonus` for sweeping the target region (a
 //!   10×10×10 grid of cells, each paid once per episode when it first enters
 //!   a sonar sector), and both get `found_bonus` at success.
+//! - Default preset only: the first `clone_steps` ticks clone the `homing`
+//!   rules (hhma-agents' planner of that name) by DAgger — the learners act
+//!   with their own sampling networks, the rules label every observation they
+//!   met, the actors' squashed means regress on the labels and the critics on
+//!   the rollouts' returns — and MPRL fine-tunes from there with a small σ
+//!   and learning rate. MPRL from scratch with these rewards plateaued at
+//!   15–30 % training success over 3 M ticks (the previous model card).
 //! - Episodes end at mission success (terminal: no bootstrap) or at
 //!   `episode_time` (truncated: bootstrapped); `found_bonus` is added to both
 //!   policies' reward of the step that led to success.
@@ -50,7 +57,7 @@ use candle_core::{Device, Tensor, Var};
 use hhma_agents::actor::Actor;
 use hhma_agents::control::{GeometricController, MovingController, PolicyController};
 use hhma_agents::mission::{run_episode, Crew, EpisodeSpec, Mission};
-use hhma_agents::planner::{PlannerKind, RlPlanner};
+use hhma_agents::planner::{HomingEstimator, HomingPlanner, PlannerKind, RlPlanner};
 use hhma_agents::policy::{export_onnx, Backend, MlpPolicy, Policy, PolicyFiles, Role};
 use hhma_links::rng::stream;
 use hhma_sim::config::{Motion, Scenario};
@@ -119,6 +126,14 @@ pub struct SearchTrainConfig {
     pub eval_seed: u64,
     /// Iterations between checkpoints (0: only at the end).
     pub checkpoint_every: u64,
+    /// The first this many of `total_steps` clone the `homing` rules
+    /// (DAgger: the learners' own rollouts, labelled by the rules) instead of
+    /// MPRL; 0 trains by MPRL from scratch, as the paper does.
+    #[serde(default)]
+    pub clone_steps: u64,
+    /// Adam's learning rate while cloning (constant).
+    #[serde(default)]
+    pub clone_lr: f64,
 }
 
 impl SearchTrainConfig {
@@ -137,18 +152,18 @@ impl SearchTrainConfig {
             first_detection_bonus: 0.0,
             coverage_bonus: 0.0,
         };
-        let (ppo, rewards, episode_time) = match preset {
-            Preset::Paper => (paper, paper_rewards, 640.0),
+        let (ppo, rewards, episode_time, clone_steps) = match preset {
+            Preset::Paper => (paper, paper_rewards, 640.0, 0),
             Preset::Default => (
                 PpoConfig {
                     n_envs: 16,
                     rollout_len: 256,
                     minibatch: 512,
                     epochs: 5,
-                    lr: 3e-4,
                     lr_anneal: true,
                     gamma: 0.99,
-                    init_log_std: -1.0,
+                    lr: 1e-4,
+                    init_log_std: -2.5,
                     ..paper
                 },
                 SearchRewards {
@@ -161,6 +176,7 @@ impl SearchTrainConfig {
                     ..paper_rewards
                 },
                 300.0,
+                500_000,
             ),
         };
         SearchTrainConfig {
@@ -174,6 +190,8 @@ impl SearchTrainConfig {
             eval_episodes: 1000,
             eval_seed: 20_240_101,
             checkpoint_every: 10,
+            clone_steps,
+            clone_lr: 1e-3,
         }
     }
 }
@@ -572,6 +590,16 @@ impl SearchEnv {
     }
 }
 
+/// The rule a learner clones: its role's `homing` actor on one observation.
+type Teacher = fn(&[f32]) -> Vec<f32>;
+
+fn teacher(role: Role) -> Teacher {
+    match role {
+        Role::Estimating => |o| HomingEstimator::action(o).to_vec(),
+        _ => |o| HomingPlanner::action(o).to_vec(),
+    }
+}
+
 /// One IPPO learner: actor on its own observation, critic on the
 /// centralised state, each input with its running normalisation.
 struct Learner {
@@ -649,13 +677,17 @@ impl Learner {
         )
     }
 
-    /// GAE per environment, then the PPO update over all samples; the
-    /// normalisations take in this rollout afterwards.
+    /// GAE per environment, then the PPO update over all samples — or, with
+    /// a `teacher`, cloning its actions on the same observations; the
+    /// normalisations take in this rollout afterwards (before, when cloning:
+    /// the first rollouts' raw physical units would saturate the tanh layers
+    /// the labels must be fitted through).
     fn learn(
         &mut self,
         cfg: &PpoConfig,
         rolls: &[EnvRollout],
         stats: &mut IterStats,
+        teacher: Option<Teacher>,
     ) -> candle_core::Result<()> {
         let (mut obs, mut z, mut logp, mut critic, mut adv, mut ret) =
             (vec![], vec![], vec![], vec![], vec![], vec![]);
@@ -693,6 +725,10 @@ impl Learner {
             logp.extend_from_slice(&side.logp);
             critic.extend_from_slice(&side.critic);
         }
+        if teacher.is_some() {
+            self.norm.update(&obs);
+            self.critic_norm.update(&critic);
+        }
         let actor_obs = normalised(&self.norm, &obs)?;
         let critic_obs = normalised(&self.critic_norm, &critic)?;
         let samples = Samples {
@@ -703,16 +739,43 @@ impl Learner {
             adv,
             ret,
         };
-        ppo::update(
-            &self.net,
-            &mut self.adam,
-            cfg,
-            &mut self.shuffle,
-            &samples,
-            stats,
-        )?;
-        self.norm.update(&obs);
-        self.critic_norm.update(&critic);
+        match teacher {
+            Some(teacher) => {
+                let (low, high) = (self.role.action_low(), self.role.action_high());
+                let n = self.role.obs_dim();
+                let target: Vec<f32> = obs
+                    .chunks(n)
+                    .flat_map(|o| {
+                        let a = teacher(o);
+                        (0..a.len())
+                            .map(|k| (a[k] - low[k]) / (high[k] - low[k]))
+                            .collect::<Vec<_>>()
+                    })
+                    .collect();
+                let target = tensor(&target, obs.len() / n)?;
+                ppo::imitate(
+                    &self.net,
+                    &mut self.adam,
+                    cfg,
+                    &mut self.shuffle,
+                    &samples,
+                    &target,
+                    stats,
+                )?;
+            }
+            None => {
+                ppo::update(
+                    &self.net,
+                    &mut self.adam,
+                    cfg,
+                    &mut self.shuffle,
+                    &samples,
+                    stats,
+                )?;
+                self.norm.update(&obs);
+                self.critic_norm.update(&critic);
+            }
+        }
         Ok(())
     }
 
@@ -749,6 +812,9 @@ pub struct SearchIterStats {
     pub planning: IterStats,
     /// Mean search time of the successful episodes that ended (s).
     pub mean_search_time: Option<f64>,
+    /// This iteration cloned the `homing` rules instead of MPRL.
+    #[serde(default)]
+    pub cloning: bool,
 }
 
 /// `checkpoint.json`. Environments are not saved: a resumed run starts fresh
@@ -870,21 +936,32 @@ pub fn train(
         };
     let buffer = cfg.ppo.buffer() as u64;
     while steps < cfg.total_steps {
-        if cfg.ppo.lr_anneal {
-            let frac = (1.0 - steps as f64 / cfg.total_steps as f64).max(0.0);
-            est.adam.lr = cfg.ppo.lr * frac;
-            plan.adam.lr = cfg.ppo.lr * frac;
-        }
+        let cloning = steps < cfg.clone_steps;
+        let lr = if cloning {
+            cfg.clone_lr
+        } else if cfg.ppo.lr_anneal {
+            let done = (steps - cfg.clone_steps) as f64;
+            let span = cfg.total_steps.saturating_sub(cfg.clone_steps).max(1) as f64;
+            cfg.ppo.lr * (1.0 - done / span).max(0.0)
+        } else {
+            cfg.ppo.lr
+        };
+        est.adam.lr = lr;
+        plan.adam.lr = lr;
         let t0 = Instant::now();
         let rolls: Vec<EnvRollout> = envs
             .par_iter_mut()
             .map(|env| env.collect(cfg.ppo.rollout_len, &sh))
             .collect();
         let rollout_secs = t0.elapsed().as_secs_f64();
-        let mut s = SearchIterStats::default();
+        let mut s = SearchIterStats {
+            cloning,
+            ..Default::default()
+        };
         let t1 = Instant::now();
-        est.learn(&cfg.ppo, &rolls, &mut s.estimating)?;
-        plan.learn(&cfg.ppo, &rolls, &mut s.planning)?;
+        let rules = |role| cloning.then(|| teacher(role));
+        est.learn(&cfg.ppo, &rolls, &mut s.estimating, rules(Role::Estimating))?;
+        plan.learn(&cfg.ppo, &rolls, &mut s.planning, rules(Role::Planning))?;
         *net_e.write().map_err(config_error)? = est.sampler_net()?;
         *net_p.write().map_err(config_error)? = plan.sampler_net()?;
         let update_secs = t1.elapsed().as_secs_f64();
@@ -1025,20 +1102,24 @@ pub fn evaluate(
 fn curves_csv(history: &[SearchIterStats]) -> String {
     let opt = |v: Option<f64>| v.map(|v| format!("{v:.6}")).unwrap_or_default();
     let mut s = String::from(
-        "iteration,steps,episodes,success_rate,mean_search_time,return_estimating,return_planning,\
-         value_loss_estimating,value_loss_planning,entropy_estimating,entropy_planning,rollout_secs,update_secs\n",
+        "iteration,steps,phase,episodes,success_rate,mean_search_time,return_estimating,return_planning,\
+         policy_loss_estimating,policy_loss_planning,value_loss_estimating,value_loss_planning,\
+         entropy_estimating,entropy_planning,rollout_secs,update_secs\n",
     );
     for h in history {
         let (e, p) = (&h.estimating, &h.planning);
         s.push_str(&format!(
-            "{},{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4}\n",
+            "{},{},{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4}\n",
             e.iteration,
             e.steps,
+            if h.cloning { "clone" } else { "mprl" },
             e.episodes,
             opt(e.success_rate),
             opt(h.mean_search_time),
             opt(e.mean_return),
             opt(p.mean_return),
+            e.policy_loss,
+            p.policy_loss,
             e.value_loss,
             p.value_loss,
             e.entropy,
@@ -1085,7 +1166,8 @@ pub fn progress_bar(total_steps: u64) -> impl FnMut(&SearchIterStats) {
     let bar = report::steps_bar(total_steps);
     move |s: &SearchIterStats| {
         let msg = format!(
-            "R^E {}  R^P {}  success {} %  time {} s",
+            "{}R^E {}  R^P {}  success {} %  time {} s",
+            if s.cloning { "cloning  " } else { "" },
             report::figure(s.estimating.mean_return, 1.0),
             report::figure(s.planning.mean_return, 1.0),
             report::figure(s.estimating.success_rate, 100.0),
