@@ -462,6 +462,7 @@ pub fn train(
             ("episode return", pts(|h| h.mean_return)),
             ("reach rate", pts(|h| h.success_rate)),
         ],
+        None,
     )?;
     Ok(rep)
 }

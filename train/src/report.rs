@@ -141,10 +141,15 @@ pub fn curves_csv(history: &[IterStats]) -> String {
 
 /// `curves.png`: one panel per named series of (environment steps, value)
 /// points, stacked, like the paper's Fig. 7.
+///
+/// `marker`, when set, draws a dashed vertical line at that step with its
+/// label in every panel (e.g. where cloning hands over to reinforcement
+/// learning).
 pub fn plot_curves(
     path: &Path,
     title: &str,
     series: &[(&str, Vec<(f64, f64)>)],
+    marker: Option<(f64, &str)>,
 ) -> Result<(), TrainError> {
     let plot_err = |e: String| TrainError::Plot {
         path: path.to_path_buf(),
@@ -191,6 +196,24 @@ pub fn plot_curves(
         chart
             .draw_series(LineSeries::new(pts.iter().copied(), &BLUE))
             .map_err(|e| plot_err(e.to_string()))?;
+        if let Some((x, text)) = marker {
+            let (y0, y1) = (lo - pad, hi + pad);
+            chart
+                .draw_series(DashedLineSeries::new(
+                    [(x, y0), (x, y1)],
+                    6,
+                    4,
+                    RED.stroke_width(2),
+                ))
+                .map_err(|e| plot_err(e.to_string()))?;
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    format!(" {text}"),
+                    (x, y1),
+                    ("sans-serif", 14).into_font().color(&RED),
+                )))
+                .map_err(|e| plot_err(e.to_string()))?;
+        }
     }
     root.present().map_err(|e| plot_err(e.to_string()))
 }

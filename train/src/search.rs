@@ -1055,12 +1055,13 @@ pub fn train(
     };
     report::plot_curves(
         &out.join("curves.png"),
-        "MPRL: estimating π^E and planning π^P (IPPO)",
+        "estimating π^E and planning π^P (cloning the homing rules, then MPRL/IPPO)",
         &[
             ("π^E episode return", pts(&|h| h.estimating.mean_return)),
             ("π^P episode return", pts(&|h| h.planning.mean_return)),
             ("search success rate", pts(&|h| h.estimating.success_rate)),
         ],
+        (cfg.clone_steps > 0).then_some((cfg.clone_steps as f64, "cloning → MPRL")),
     )?;
     Ok(rep)
 }
