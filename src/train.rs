@@ -97,7 +97,9 @@ pub fn run(a: TrainArgs) -> Result<()> {
                 return Err(usage("--links applies to `hhma train search` only: π^M is trained on one UUV, without links"));
             }
             if a.clone_steps.is_some() {
-                return Err(usage("--clone-steps applies to `hhma train search` only: π^M has no teacher"));
+                return Err(usage(
+                    "--clone-steps applies to `hhma train search` only: π^M has no teacher",
+                ));
             }
             let mut cfg = MovingTrainConfig::preset(preset);
             cfg.env.limits = sc.uuv.clone();
