@@ -317,8 +317,9 @@ fn short_training_runs_write_policies_that_inspect_accepts_and_repeat_bit_for_bi
     assert_eq!(phases, ["clone", "clone", "mprl", "mprl"], "{curves}");
 }
 
-/// Cloning the `homing` rules for 32 k ticks must fit them: both cloning
-/// losses fall by half and the cloned pair already finds most targets.
+/// Cloning the `homing` rules for 64 k ticks (16 iterations) must fit them:
+/// both cloning losses fall to a quarter and the cloned pair finds 80 % of 20
+/// targets (measured: losses ÷ 7.7 and ÷ 9.5, 95 %).
 #[test]
 fn cloning_the_homing_rules_fits_them() {
     let d = scratch("clone");
@@ -327,9 +328,7 @@ fn cloning_the_homing_rules_fits_them() {
         "train",
         "search",
         "--steps",
-        "32768",
-        "--envs",
-        "4",
+        "65536",
         "--eval-episodes",
         "20",
         "--out",
@@ -348,12 +347,12 @@ fn cloning_the_homing_rules_fits_them() {
     for role in ["estimating", "planning"] {
         let loss = column(&format!("policy_loss_{role}"));
         let (first, last) = (loss[0], loss[loss.len() - 1]);
-        assert!(last < 0.5 * first, "{role} cloning loss {first} → {last}");
+        assert!(last < 0.25 * first, "{role} cloning loss {first} → {last}");
     }
     let card: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("card.json")).unwrap()).unwrap();
     let rate = card["eval"]["success_rate"].as_f64().unwrap();
-    assert!(rate >= 0.5, "success {rate} after cloning");
+    assert!(rate >= 0.8, "success {rate} after cloning");
 }
 
 #[test]
