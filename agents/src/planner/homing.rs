@@ -164,11 +164,16 @@ mod tests {
         obs
     }
 
+    /// The estimate after one rule action and the Eq. 11 blend.
+    fn next(fixes: [Option<([f32; 3], [f32; 3])>; 3], prev: [f32; 4]) -> [f64; 4] {
+        let a = HomingEstimator::action(&estimating_obs(fixes, prev));
+        crate::planner::blend(prev.map(f64::from), &a)
+    }
+
     #[test]
     fn without_a_fix_the_estimate_relaxes_towards_the_prior() {
         let prev = [120.0, 80.0, -90.0, 10.0];
-        let a = HomingEstimator::action(&estimating_obs([None; 3], prev));
-        let next = crate::planner::blend(prev.map(f64::from), &a);
+        let next = next([None; 3], prev);
         // 2 % of the way to [100, 100, −100, 86.6].
         let want = [119.6, 80.4, -90.2, 11.532];
         assert!((0..4).all(|k| (next[k] - want[k]).abs() < 1e-3), "{next:?}");
@@ -178,8 +183,7 @@ mod tests {
     fn a_first_fix_takes_most_of_the_way_from_the_prior() {
         let prev = [100.0, 100.0, -100.0, 86.6];
         let fix = Some(([50.0, 50.0, -50.0], [60.0, 50.0, -50.0]));
-        let a = HomingEstimator::action(&estimating_obs([fix, None, None], prev));
-        let next = crate::planner::blend(prev.map(f64::from), &a);
+        let next = next([fix, None, None], prev);
         // The prior allows the full 60 m: σ = 60 m, P = 86.6² + 9, λ = P / (P + 3600).
         let p = 86.6f64.powi(2) + 9.0;
         let lambda = p / (p + 3600.0);
@@ -194,8 +198,7 @@ mod tests {
     fn a_fix_near_a_confident_estimate_is_trusted() {
         let prev = [62.0, 50.0, -50.0, 3.0];
         let fix = Some(([50.0, 50.0, -50.0], [60.0, 50.0, -50.0]));
-        let a = HomingEstimator::action(&estimating_obs([fix, None, None], prev));
-        let next = crate::planner::blend(prev.map(f64::from), &a);
+        let next = next([fix, None, None], prev);
         // Range ≤ 12 + 3 m: m = 0.25, σ = 3.75 m against P = 18 m²: λ = 0.56.
         let lambda = 18.0 / (18.0 + 3.75f64.powi(2));
         assert!((next[0] - (62.0 - 2.0 * lambda)).abs() < 1e-3, "{next:?}");
@@ -205,8 +208,7 @@ mod tests {
     fn a_far_fix_moves_a_confident_estimate_only_a_little() {
         let prev = [100.0, 100.0, -100.0, 5.0];
         let fix = Some(([40.0, 100.0, -100.0], [95.0, 100.0, -100.0]));
-        let a = HomingEstimator::action(&estimating_obs([None, fix, None], prev));
-        let next = crate::planner::blend(prev.map(f64::from), &a);
+        let next = next([None, fix, None], prev);
         // 60 m from the estimate: σ = 60 m against P = 34 m²: λ ≈ 0.01.
         assert!(next[0] > 99.9 && next[0] < 100.0, "{next:?}");
     }
