@@ -12,7 +12,8 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use hhma_agents::mission::{run_episode, EpisodeResult, EpisodeSpec};
 use hhma_agents::planner::PlannerKind;
-use hhma_agents::policy::{Backend, PolicyFiles, MODELS_DIR};
+use hhma_agents::policy::PolicyFiles;
+use hhma_node::policies::PolicyArgs;
 use hhma_sim::config::{Motion, Scenario};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -42,6 +43,9 @@ enum Cmd {
     /// Measure lockstep ticks per second over Zenoh (median per scenario) beside
     /// the in-process loop.
     Bench(BenchArgs),
+    /// The human command centre: print the formation summaries the UAV relays
+    /// and send an operator override (--override/--estimate, --mtp, --clear).
+    Hcc(hhma_node::hcc::HccArgs),
     /// Check ONNX policy files against their contract and run them on both backends.
     Inspect(InspectArgs),
     /// Train policies offline: `moving` (PPO) or `search` (MPRL: estimating + planning).
@@ -75,45 +79,14 @@ struct ScenarioArgs {
     motion: Option<MotionArg>,
 }
 
-/// The policy files (design.md: policies are files with a contract).
-#[derive(Args)]
-struct PolicyArgs {
-    /// π^M for every UUV. Default: models/moving.onnx for the `rl` planner;
-    /// the baselines drive with the geometric controller unless this is given.
-    #[arg(long)]
-    moving_policy: Option<PathBuf>,
-    /// π^E of the `rl` planner.
-    #[arg(long, default_value = "models/estimating.onnx")]
-    estimating_policy: PathBuf,
-    /// π^P of the `rl` planner.
-    #[arg(long, default_value = "models/planning.onnx")]
-    planning_policy: PathBuf,
-    /// Inference engine: auto (ONNX Runtime, else tract), onnxruntime or tract.
-    #[arg(long, default_value = "auto")]
-    backend: Backend,
-}
-
-impl PolicyArgs {
-    /// The files `planner` runs with.
-    fn for_planner(&self, planner: PlannerKind) -> PolicyFiles {
-        let shipped_moving = || Path::new(MODELS_DIR).join("moving.onnx");
-        PolicyFiles {
-            moving: self
-                .moving_policy
-                .clone()
-                .or_else(|| planner.needs_policies().then(shipped_moving)),
-            estimating: self.estimating_policy.clone(),
-            planning: self.planning_policy.clone(),
-            backend: self.backend,
-        }
-    }
-
-    /// Each planner with its files, every file checked once up front.
-    fn resolve(&self, planners: &[PlannerKind]) -> Result<Vec<(PlannerKind, PolicyFiles)>> {
-        let out: Vec<_> = planners.iter().map(|&p| (p, self.for_planner(p))).collect();
-        eval::check_policies(&out).map_err(usage)?;
-        Ok(out)
-    }
+/// Each planner with its files, every file checked once up front.
+fn resolve_policies(
+    a: &PolicyArgs,
+    planners: &[PlannerKind],
+) -> Result<Vec<(PlannerKind, PolicyFiles)>> {
+    let out: Vec<_> = planners.iter().map(|&p| (p, a.for_planner(p))).collect();
+    eval::check_policies(&out).map_err(usage)?;
+    Ok(out)
 }
 
 #[derive(Args)]
@@ -162,6 +135,8 @@ struct EpisodeArgs {
 struct RunArgs {
     #[command(flatten)]
     scenario: ScenarioArgs,
+    #[command(flatten)]
+    policies: PolicyArgs,
     #[arg(long, default_value = "oracle")]
     planner: String,
     /// First episode seed (episode i uses seed + i); default: the scenario's seed.
@@ -193,6 +168,8 @@ struct RunArgs {
 
 #[derive(Args)]
 struct BenchArgs {
+    #[command(flatten)]
+    policies: PolicyArgs,
     /// Scenario files (comma-separated).
     #[arg(
         long,
@@ -238,21 +215,9 @@ struct SweepArgs {
     out: PathBuf,
 }
 
-/// Bad usage or configuration: exit code 2 with one line.
-#[derive(Debug)]
-struct UsageError(String);
-
-impl std::fmt::Display for UsageError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for UsageError {}
-
-pub(crate) fn usage(e: impl std::fmt::Display) -> anyhow::Error {
-    UsageError(e.to_string()).into()
-}
+// Bad usage or configuration: exit code 2 with one line. One type for the CLI
+// and the node library, so `hhma hcc`'s usage errors map to 2 as well.
+pub(crate) use hhma_node::{usage, UsageError};
 
 fn load_scenario(a: &ScenarioArgs) -> Result<Scenario> {
     let mut sc = Scenario::from_file(&a.config).map_err(usage)?;
@@ -288,7 +253,7 @@ fn motion_name(sc: &Scenario) -> &'static str {
 
 fn cmd_eval(a: EvalArgs) -> Result<()> {
     let sc = load_scenario(&a.scenario)?;
-    let planners = a.policies.resolve(&parse_planners(&a.planner)?)?;
+    let planners = resolve_policies(&a.policies, &parse_planners(&a.planner)?)?;
     if a.episodes == 0 {
         return Err(usage("--episodes must be at least 1"));
     }
@@ -378,7 +343,7 @@ fn print_episode(sc: &Scenario, ep: &EpisodeResult) {
 fn cmd_episode(a: EpisodeArgs) -> Result<()> {
     let sc = load_scenario(&a.scenario)?;
     let planner: PlannerKind = a.planner.parse().map_err(usage)?;
-    let (_, policies) = a.policies.resolve(&[planner])?.remove(0);
+    let (_, policies) = resolve_policies(&a.policies, &[planner])?.remove(0);
     let seed = a.seed.unwrap_or(sc.seed);
     let ep = run_episode(&EpisodeSpec {
         scenario: &sc,
@@ -402,9 +367,11 @@ fn cmd_episode(a: EpisodeArgs) -> Result<()> {
 fn cmd_run(a: RunArgs) -> Result<()> {
     let sc = load_scenario(&a.scenario)?;
     let planner: PlannerKind = a.planner.parse().map_err(usage)?;
+    let (_, policies) = resolve_policies(&a.policies, &[planner])?.remove(0);
     let plan = run::RunPlan {
         scenario: &sc,
         planner,
+        policies: &policies,
         seed: a.seed.unwrap_or(sc.seed),
         episodes: a.episodes,
         clock: a.clock,
@@ -414,7 +381,7 @@ fn cmd_run(a: RunArgs) -> Result<()> {
     };
     run::check(&plan, a.in_process)?;
     let summary = if a.in_process {
-        run::in_process(&plan)
+        run::in_process(&plan)?
     } else {
         run::zenoh(&plan)?
     };
@@ -470,6 +437,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn cmd_bench(a: BenchArgs) -> Result<()> {
     let planner: PlannerKind = a.planner.parse().map_err(usage)?;
+    let (_, policies) = resolve_policies(&a.policies, &[planner])?.remove(0);
     println!("| scenario | vehicles | ticks/episode | lockstep over Zenoh (median ticks/s) | in-process (median ticks/s) |");
     println!("|---|---|---|---|---|");
     for cfg in &a.configs {
@@ -479,6 +447,7 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
         let plan = run::RunPlan {
             scenario: &sc,
             planner,
+            policies: &policies,
             seed: a.seed,
             episodes: a.episodes,
             clock: hhma_node::sim::ClockMode::Lockstep,
@@ -491,7 +460,7 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
         if !z.died.is_empty() {
             anyhow::bail!("{}: {}", cfg.display(), z.died.join("; "));
         }
-        let i = run::in_process(&plan);
+        let i = run::in_process(&plan)?;
         let ticks = median(z.episodes.iter().map(|e| e.result.ticks as f64).collect());
         println!(
             "| {} | {} | {ticks:.0} | {:.0} | {:.0} |",
@@ -506,7 +475,7 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
 
 fn cmd_sweep(a: SweepArgs) -> Result<()> {
     let sc = load_scenario(&a.scenario)?;
-    let planners = a.policies.resolve(&parse_planners(&a.planner)?)?;
+    let planners = resolve_policies(&a.policies, &parse_planners(&a.planner)?)?;
     let seed = a.seed.unwrap_or(sc.seed);
     let cells = sweep::run(
         &sc,
@@ -553,6 +522,7 @@ fn main() -> ExitCode {
         Cmd::Run(a) => cmd_run(a),
         Cmd::Bench(a) => cmd_bench(a),
         Cmd::Inspect(a) => cmd_inspect(a),
+        Cmd::Hcc(a) => hhma_node::sim::runtime().and_then(|rt| rt.block_on(hhma_node::hcc::run(a))),
         Cmd::Train(a) => train::run(a),
     };
     match result {

@@ -9,6 +9,7 @@ use hhma_agents::planner::PlannerKind;
 use hhma_agents::policy::PolicyFiles;
 use hhma_links::VehicleId;
 use hhma_node::drops::Drops;
+use hhma_node::policies;
 use hhma_node::sim::{ClockMode, RealtimeStats, SimEpisode, SimLine};
 use hhma_sim::config::Scenario;
 use serde::Serialize;
@@ -50,6 +51,8 @@ pub struct RunSummary {
 pub struct RunPlan<'a> {
     pub scenario: &'a Scenario,
     pub planner: PlannerKind,
+    /// The files the planner and the UUVs run (checked by the caller).
+    pub policies: &'a PolicyFiles,
     pub seed: u64,
     pub episodes: u64,
     pub clock: ClockMode,
@@ -66,35 +69,38 @@ fn clock_name(c: ClockMode) -> &'static str {
 }
 
 /// Runs the episodes in this process.
-pub fn in_process(plan: &RunPlan) -> RunSummary {
+///
+/// # Errors
+/// A policy file stopped loading after the caller checked it.
+pub fn in_process(plan: &RunPlan) -> Result<RunSummary> {
     let episodes = (0..plan.episodes)
         .map(|i| {
             let started = Instant::now();
             let result = run_episode(&EpisodeSpec {
                 scenario: plan.scenario,
                 planner: plan.planner,
-                policies: &PolicyFiles::geometric(),
+                policies: plan.policies,
                 seed: plan.seed + i,
                 record: true,
             })
-            .expect("run::check refuses the only planner that loads policy files");
+            .map_err(|e| anyhow::anyhow!("seed {}: {e}", plan.seed + i))?;
             let ticks_per_s = result.ticks as f64 / started.elapsed().as_secs_f64().max(1e-9);
-            RunEpisode {
+            Ok(RunEpisode {
                 result,
                 misses: BTreeMap::new(),
                 late: 0,
                 dropped: Drops::default(),
                 ticks_per_s,
                 realtime: None,
-            }
+            })
         })
-        .collect();
-    RunSummary {
+        .collect::<Result<_>>()?;
+    Ok(RunSummary {
         transport: "in-process",
         clock: "lockstep",
         episodes,
         died: Vec::new(),
-    }
+    })
 }
 
 /// A free TCP port on loopback (bound, read, released: the sim binds it next).
@@ -248,8 +254,15 @@ pub fn zenoh(plan: &RunPlan) -> Result<RunSummary> {
             .args(["--run", &run, "--connect", &endpoint])
             .stdin(Stdio::null())
             .stdout(Stdio::null());
-        if matches!(v, VehicleId::Usv { .. }) {
-            cmd.args(["--planner", plan.planner.name()]);
+        match v {
+            VehicleId::Usv { .. } => {
+                cmd.args(["--planner", plan.planner.name()]);
+                cmd.args(policies::flags(plan.policies));
+            }
+            VehicleId::Uuv { .. } => {
+                cmd.args(policies::flags(plan.policies));
+            }
+            VehicleId::Uav => {}
         }
         let child = cmd
             .spawn()
@@ -350,11 +363,6 @@ pub fn check(plan: &RunPlan, in_process: bool) -> Result<()> {
     }
     if episodes == 0 {
         return Err(usage("--episodes must be at least 1"));
-    }
-    if plan.planner.needs_policies() {
-        return Err(usage(
-            "hhma run --planner rl: the Zenoh agents take no policy files yet; use hhma episode/eval --planner rl",
-        ));
     }
     if !(tick_timeout.is_finite() && tick_timeout > 0.0) {
         return Err(usage(format!(

@@ -88,14 +88,92 @@ fn lockstep_over_zenoh_equals_in_process_oracle_20_seeds() {
     compare("oracle", 200, 20, "600");
 }
 
+/// The `rl` planner over Zenoh: π^M in every `hhma-uuv`, π^E + π^P in the
+/// `hhma-usv`, all from the shipped files, and the policy fallbacks reported by
+/// the agents in their actuators — the same summary and digest as in process.
+#[test]
+fn lockstep_over_zenoh_equals_in_process_rl_20_seeds() {
+    compare("rl", 300, 20, "300");
+}
+
+/// A policy file in the wrong slot or missing: the agent refuses to start with
+/// one line and exit code 2, and so does `hhma run` before it starts anything.
+#[test]
+fn bad_policy_files_are_refused_at_startup() {
+    let d = scratch("bad-policy");
+    let cfg = scenario(&d, &[]);
+    let missing = d.join("missing.onnx");
+    let cases: [(&str, Vec<&str>); 3] = [
+        (
+            env!("CARGO_BIN_EXE_hhma-usv"),
+            vec![
+                "--id",
+                "f0/usv",
+                "--planner",
+                "rl",
+                "--estimating-policy",
+                "models/planning.onnx",
+            ],
+        ),
+        (
+            env!("CARGO_BIN_EXE_hhma-uuv"),
+            vec![
+                "--id",
+                "f0/uuv1",
+                "--moving-policy",
+                missing.to_str().unwrap(),
+            ],
+        ),
+        (
+            env!("CARGO_BIN_EXE_hhma"),
+            vec![
+                "run",
+                "--planner",
+                "rl",
+                "--planning-policy",
+                "models/moving.onnx",
+            ],
+        ),
+    ];
+    for (bin, args) in cases {
+        let mut cmd = Command::new(bin);
+        cmd.args(&args).current_dir(env!("CARGO_MANIFEST_DIR"));
+        if !bin.ends_with("/hhma") {
+            // Never reaches a router: the check comes before the session.
+            cmd.args(["--config", &cfg, "--connect", &free_endpoint()]);
+        }
+        let out = cmd.output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{bin} {args:?}: {err}");
+        let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
+        assert_eq!(lines.len(), 1, "{err}");
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(
+            lines[0].contains(".onnx"),
+            "the error names the file: {}",
+            lines[0]
+        );
+    }
+}
+
 /// A scenario file of paper.toml with overrides.
 fn scenario(dir: &Path, overrides: &[(&str, f64)]) -> String {
+    scenario_with(dir, overrides, |_| {})
+}
+
+/// A scenario file of paper.toml with numeric overrides and any other `edit`.
+fn scenario_with(
+    dir: &Path,
+    overrides: &[(&str, f64)],
+    edit: impl FnOnce(&mut Scenario),
+) -> String {
     let mut sc =
         Scenario::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/paper.toml"))
             .unwrap();
     for (k, v) in overrides {
         sc = sc.with_number(k, *v, Path::new("test")).unwrap();
     }
+    edit(&mut sc);
     let p = dir.join("scenario.toml");
     std::fs::write(&p, toml::to_string(&sc).unwrap()).unwrap();
     p.to_string_lossy().into_owned()
@@ -434,4 +512,197 @@ fn realtime_in_process_is_a_usage_error() {
     let out = hhma(&["run", "--in-process", "--clock", "realtime"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--in-process"));
+}
+
+/// The sum of an episode line's per-vehicle misses.
+fn total_misses(e: &Value) -> u64 {
+    e["misses"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|v| v.as_u64().unwrap())
+        .sum()
+}
+
+/// The sim dies (SIGKILL) mid-episode: the agents do not exit, their sessions
+/// reconnect to the sim started again on the same endpoint, they take its
+/// episode (a new sim instance means fresh computers) and complete it — the very
+/// episode the in-process loop runs, since the new sim waits for every
+/// vehicle's liveliness token before its first tick.
+#[test]
+fn the_agents_wait_for_a_restarted_sim_and_complete_its_episode() {
+    let d = scratch("restart");
+    let cfg = scenario(&d, &[("mission.max_time", 1500.0)]);
+    let (run, ep) = ("restart", free_endpoint());
+    let mut first = sim(&cfg, run, &ep, &["--status-every", "0.05"]);
+    let mut agents: Vec<Node> = VEHICLES
+        .iter()
+        .map(|(id, bin)| agent(id, bin, &cfg, run, &ep))
+        .collect();
+    loop {
+        let v = first.next_json(Duration::from_secs(120));
+        let s = v
+            .get("status")
+            .unwrap_or_else(|| panic!("episode ended first: {v}"));
+        if s["tick"].as_u64().unwrap() >= 50 {
+            break;
+        }
+    }
+    first.child.kill().unwrap();
+    first.child.wait().unwrap();
+    for (a, (id, _)) in agents.iter_mut().zip(VEHICLES) {
+        assert!(
+            a.child.try_wait().unwrap().is_none(),
+            "{id} exited with the sim"
+        );
+    }
+    let second = sim(&cfg, run, &ep, &["--status-every", "0"]);
+    let e = episode(&second, Duration::from_secs(600));
+    assert_eq!(total_misses(&e), 0, "{}", e["misses"]);
+    let (status, _) = second.stop();
+    assert!(status.success(), "{status}");
+    for (node, (id, _)) in agents.into_iter().zip(VEHICLES) {
+        let (status, report) = node.stop();
+        assert!(status.success(), "{id}: {status}");
+        let ticks = report.unwrap()["ticks"].as_u64().unwrap();
+        let second_episode = e["result"]["ticks"].as_u64().unwrap();
+        assert!(
+            ticks > second_episode + 40,
+            "{id} stepped {ticks}: both sims' ticks"
+        );
+    }
+    let i = last_json(&hhma(&[
+        "run",
+        "--in-process",
+        "--config",
+        &cfg,
+        "--planner",
+        "parallel",
+        "--seed",
+        "7",
+        "--json",
+        "--out",
+        d.join("in-process").to_str().unwrap(),
+    ]));
+    assert_eq!(e["result"], i["episodes"][0]["result"]);
+}
+
+/// Runs `hhma hcc` against the run; its last stdout line (a summary) as JSON.
+fn hcc(ep: &str, run: &str, args: &[&str]) -> Value {
+    let base = [
+        "hcc",
+        "--connect",
+        ep,
+        "--run",
+        run,
+        "--json",
+        "--timeout",
+        "120",
+    ];
+    last_json(&hhma(&[&base[..], args].concat()))
+}
+
+/// Distance of UUV `k`'s position in trace snapshot `snap` to `p`.
+fn uuv_distance(snap: &Value, k: usize, p: [f64; 3]) -> f64 {
+    let pose = &snap["uuvs"][k]["pose"];
+    (0..3)
+        .map(|j| (pose[j].as_f64().unwrap() - p[j]).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// `hhma hcc` prints the summaries the UAV relays, and its MTP override travels
+/// HCC → UAV → (RF, through the emulator) → USV, which sends the operator's
+/// point to the UUV instead of its sweep until `--clear`: in the episode trace
+/// the UUV goes to the point, stays, and leaves after the clear. Real time at
+/// 200× gives the test time to act between ticks it can name.
+#[test]
+fn an_hcc_override_changes_the_mtps_until_it_is_cleared() {
+    let d = scratch("hcc");
+    let cfg = scenario_with(
+        &d,
+        &[
+            ("mission.max_time", 4000.0),
+            ("mission.success_distance", 1e-9),
+        ],
+        |sc| sc.mission.motion = hhma_sim::config::Motion::Ideal,
+    );
+    let (run, ep) = ("hcc", free_endpoint());
+    let sim = sim(
+        &cfg,
+        run,
+        &ep,
+        &[
+            "--status-every",
+            "0.05",
+            "--trace",
+            "--clock",
+            "realtime",
+            "--speed",
+            "200",
+        ],
+    );
+    let agents: Vec<Node> = VEHICLES
+        .iter()
+        .map(|(id, bin)| agent(id, bin, &cfg, run, &ep))
+        .collect();
+    let wait_tick = |t: u64| loop {
+        let v = sim.next_json(Duration::from_secs(120));
+        let s = v
+            .get("status")
+            .unwrap_or_else(|| panic!("episode ended first: {v}"));
+        if s["tick"].as_u64().unwrap() >= t {
+            break;
+        }
+    };
+    wait_tick(100);
+    let shown = hcc(&ep, run, &["--count", "2", "--every", "0"]);
+    let f0 = &shown["formations"][0];
+    assert_eq!(f0["uuvs"].as_array().unwrap().len(), 3, "{shown}");
+    assert_eq!(f0["estimate"].as_array().unwrap().len(), 4, "{shown}");
+    assert_eq!(f0["overridden"], false, "{shown}");
+    let point = [20.0, 20.0, -30.0];
+    let set = hcc(&ep, run, &["--mtp", "f0/uuv1", "20,20,-30"]);
+    assert_eq!(set["formations"][0]["overridden"], true, "{set}");
+    let t1 = set["tick"].as_u64().unwrap();
+    wait_tick(t1 + 500);
+    let cleared = hcc(&ep, run, &["--clear", "f0"]);
+    assert_eq!(cleared["formations"][0]["overridden"], false, "{cleared}");
+    let t2 = cleared["tick"].as_u64().unwrap();
+    let e = episode(&sim, Duration::from_secs(600));
+    let trace = e["trace"].as_array().unwrap();
+    assert!(trace.len() as u64 > t2 + 600, "{} ticks", trace.len());
+    let before = uuv_distance(&trace[t1 as usize], 0, point);
+    assert!(
+        before > 5.0,
+        "uuv1 was at the point before the override: {before}"
+    );
+    for (t, snap) in trace
+        .iter()
+        .enumerate()
+        .take(t2 as usize)
+        .skip(t1 as usize + 400)
+    {
+        let dist = uuv_distance(snap, 0, point);
+        assert!(
+            dist < 0.5,
+            "tick {t}: uuv1 {dist:.2} m from the operator's MTP"
+        );
+    }
+    let left = (t2 as usize..t2 as usize + 600).any(|t| uuv_distance(&trace[t], 0, point) > 5.0);
+    assert!(left, "uuv1 stayed at the point after the clear");
+    for (node, (id, _)) in agents.into_iter().zip(VEHICLES) {
+        let (status, _) = node.stop();
+        assert!(status.success(), "{id}: {status}");
+    }
+    let (status, _) = sim.stop();
+    assert!(status.success(), "{status}");
+}
+
+/// Bad operator input is a usage error (exit 2, one line), before any session.
+#[test]
+fn hcc_refuses_a_malformed_override() {
+    let out = hhma(&["hcc", "--mtp", "f0/usv", "1,2,3"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("expected a UUV"));
 }

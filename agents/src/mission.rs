@@ -60,8 +60,8 @@ pub struct EpisodeResult {
     /// two transports ran the same episode iff their digests agree.
     pub digest: String,
     /// Policy actions (NaN, infinite, out of contract, failed) replaced by a
-    /// safe default, over all vehicles (in-process: over Zenoh they are
-    /// counted in the agent processes).
+    /// safe default, over all vehicles (over Zenoh each agent reports its own
+    /// count in its actuator messages and the sim sums them).
     #[serde(default)]
     pub policy_fallbacks: u64,
     #[serde(skip)]
@@ -329,20 +329,9 @@ impl Mission {
         let planners = (0..sc.formations.len())
             .map(|f| spec.planner.build(sc, f, spec.policies))
             .collect::<Result<Vec<_>, _>>()?;
-        let brake = GeometricController {
-            limits: sc.uuv.clone(),
-            dt: sc.mission.dt,
-        };
-        let controllers = match &spec.policies.moving {
-            Some(_) => (0..sc.formations.len() * UUVS_PER_FORMATION)
-                .map(|_| {
-                    let p = spec.policies.load(Role::Moving)?;
-                    let c = PolicyController::new(Box::new(p), brake.clone());
-                    Ok(Some(Box::new(c) as Box<dyn MovingController>))
-                })
-                .collect::<Result<Vec<_>, PolicyError>>()?,
-            None => Vec::new(),
-        };
+        let controllers = (0..sc.formations.len() * UUVS_PER_FORMATION)
+            .map(|_| uuv_controller(sc, spec.policies))
+            .collect::<Result<Vec<_>, PolicyError>>()?;
         let crew = Crew {
             planner: spec.planner.name().to_string(),
             starts: spec.planner.starts(sc),
@@ -414,6 +403,31 @@ impl Mission {
         result.policy_fallbacks = policy_fallbacks;
         result
     }
+}
+
+/// The controller one UUV computer drives with: π^M from `policies.moving`
+/// (braking to rest on a refused action), or `None` for the geometric
+/// controller when that slot is empty. The in-process loop and the `hhma-uuv`
+/// agent build their UUVs through this, so both drive the same way.
+///
+/// # Errors
+/// The moving-policy file is missing or violates its contract.
+pub fn uuv_controller(
+    sc: &Scenario,
+    policies: &PolicyFiles,
+) -> Result<Option<Box<dyn MovingController>>, PolicyError> {
+    if policies.moving.is_none() {
+        return Ok(None);
+    }
+    let brake = GeometricController {
+        limits: sc.uuv.clone(),
+        dt: sc.mission.dt,
+    };
+    let policy = policies.load(Role::Moving)?;
+    Ok(Some(Box::new(PolicyController::new(
+        Box::new(policy),
+        brake,
+    ))))
 }
 
 /// Runs one episode to success or the time limit.

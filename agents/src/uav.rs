@@ -1,8 +1,9 @@
-//! The UAV computer: flies its pattern and aggregates the formation summaries it
-//! hears into one summary for the human command centre (HCC).
+//! The UAV computer: flies its pattern, aggregates the formation summaries it
+//! hears into one summary for the human command centre (HCC), and relays the
+//! operator's overrides from the HCC to the USVs over RF.
 
-use crate::outbox::Outbox;
-use hhma_links::msg::{Command, FormationSummary, HccSummary, LinkMsg, UavSensors};
+use crate::outbox::{Outbox, Outgoing};
+use hhma_links::msg::{Command, FormationSummary, HccSummary, LinkMsg, Override, UavSensors};
 use hhma_links::VehicleId;
 use hhma_sim::config::Scenario;
 use hhma_sim::usv::Vec2;
@@ -16,6 +17,8 @@ pub struct UavComputer {
     next: usize,
     speed: f64,
     latest: Vec<Option<FormationSummary>>,
+    /// Overrides from the HCC not yet sent on to their USV.
+    relay: Vec<Override>,
 }
 
 impl UavComputer {
@@ -25,6 +28,20 @@ impl UavComputer {
             next: 0,
             speed: sc.uav.speed,
             latest: vec![None; sc.formations.len()],
+            relay: Vec::new(),
+        }
+    }
+
+    /// Queues an operator override from the HCC: the next step sends it to its
+    /// formation's USV, as an RF frame like any other (the HCC has no link of
+    /// its own to the USVs). Returns false, queueing nothing, for a formation
+    /// the scenario does not have.
+    pub fn relay(&mut self, o: Override) -> bool {
+        if (o.formation as usize) < self.latest.len() {
+            self.relay.push(o);
+            true
+        } else {
+            false
         }
     }
 
@@ -59,9 +76,48 @@ impl UavComputer {
         } else {
             d
         };
+        let frames = self
+            .relay
+            .drain(..)
+            .map(|o| Outgoing {
+                dst: VehicleId::Usv { f: o.formation },
+                msg: LinkMsg::Override(o),
+            })
+            .collect();
         Outbox {
             command: Command::UavVelocity(want.into()),
-            frames: Vec::new(),
+            frames,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hhma_links::msg::OverrideAction;
+
+    #[test]
+    fn overrides_are_relayed_once_to_their_usv() {
+        let sc = Scenario::default();
+        let mut uav = UavComputer::new(&sc);
+        let s = UavSensors {
+            pos: [0.0, 0.0, 100.0],
+            heading: 0.0,
+        };
+        let o = Override {
+            formation: 0,
+            action: OverrideAction::Clear,
+        };
+        assert!(uav.relay(o));
+        assert!(!uav.relay(Override { formation: 9, ..o }));
+        let out = uav.step(0, &s, &[]);
+        assert_eq!(
+            out.frames,
+            vec![Outgoing {
+                dst: VehicleId::Usv { f: 0 },
+                msg: LinkMsg::Override(o)
+            }]
+        );
+        assert!(uav.step(1, &s, &[]).frames.is_empty());
     }
 }

@@ -10,6 +10,7 @@
 //! | `<vehicle>/sensors`         | sim → that vehicle's computer                |
 //! | `<vehicle>/actuators`       | computer → sim                               |
 //! | `<vehicle>/alive`           | liveliness token of the computer             |
+//! | `sim/alive`                 | liveliness token of the sim node             |
 //! | `link/<link>/tx/<src>`      | vehicle → sim's emulator (`link` = acoustic, rf) |
 //! | `link/<link>/rx/<dst>`      | emulator → receiving vehicle                 |
 //! | `hcc/summary`, `hcc/override` | UAV → HCC, HCC → UAV                       |
@@ -96,6 +97,9 @@ pub enum Key {
     Actuators(VehicleId),
     /// Liveliness token of a vehicle computer.
     Alive(VehicleId),
+    /// Liveliness token of the sim node: agents watch it to tell a sim that is
+    /// gone (and may come back) from one that is only slow.
+    SimAlive,
     /// A frame a vehicle sends on a link, before emulation.
     LinkTx {
         link: Link,
@@ -138,6 +142,7 @@ impl Key {
             Key::Sensors(v) => format!("{p}/{v}/sensors"),
             Key::Actuators(v) => format!("{p}/{v}/actuators"),
             Key::Alive(v) => format!("{p}/{v}/alive"),
+            Key::SimAlive => format!("{p}/sim/alive"),
             Key::LinkTx { link, src } => format!("{p}/link/{}/tx/{src}", link.as_str()),
             Key::LinkRx { link, dst } => format!("{p}/link/{}/rx/{dst}", link.as_str()),
             Key::HccSummary => format!("{p}/hcc/summary"),
@@ -166,6 +171,7 @@ impl Key {
             "clock" => return Ok(Key::Clock),
             "hcc/summary" => return Ok(Key::HccSummary),
             "hcc/override" => return Ok(Key::HccOverride),
+            "sim/alive" => return Ok(Key::SimAlive),
             _ => {}
         }
         if let Some(link_rest) = rest.strip_prefix("link/") {
@@ -211,6 +217,7 @@ mod tests {
             Just(Key::Clock),
             Just(Key::HccSummary),
             Just(Key::HccOverride),
+            Just(Key::SimAlive),
             vehicle().prop_map(Key::Sensors),
             vehicle().prop_map(Key::Actuators),
             vehicle().prop_map(Key::Alive),
@@ -257,6 +264,7 @@ mod tests {
             ),
             (Key::HccSummary, "hhma/r7/hcc/summary"),
             (Key::HccOverride, "hhma/r7/hcc/override"),
+            (Key::SimAlive, "hhma/r7/sim/alive"),
         ];
         for (key, text) in cases {
             assert_eq!(key.to_keyexpr(&r), text);

@@ -54,6 +54,11 @@ pub struct Actuators {
     pub tick: u64,
     pub frames_sent: u32,
     pub command: Command,
+    /// Policy actions this computer has replaced by a safe default so far in the
+    /// episode. Only the vehicle knows it; carrying it here lets the sim report
+    /// the same `policy_fallbacks` as the in-process loop, which sums the
+    /// computers' counters at the end of the episode.
+    pub policy_fallbacks: u64,
 }
 
 /// What a vehicle asks its actuators to do for one tick.

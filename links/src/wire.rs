@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 /// First two bytes of every encoded envelope.
 pub const MAGIC: [u8; 2] = *b"HM";
 /// Wire format version; bump on any change to the envelope or a message body.
-pub const VERSION: u8 = 1;
+pub const VERSION: u8 = 2;
 /// Bytes before the postcard payload.
 pub const HEADER_LEN: usize = MAGIC.len() + 1;
 
@@ -198,13 +198,16 @@ mod tests {
                 })),
             (uniform3(f64s()), f64s())
                 .prop_map(|(pos, heading)| Body::UavSensors(UavSensors { pos, heading })),
-            (any::<u64>(), any::<u32>(), command()).prop_map(|(tick, frames_sent, command)| {
-                Body::Actuators(Actuators {
-                    tick,
-                    frames_sent,
-                    command,
-                })
-            }),
+            (any::<u64>(), any::<u32>(), command(), any::<u64>()).prop_map(
+                |(tick, frames_sent, command, policy_fallbacks)| {
+                    Body::Actuators(Actuators {
+                        tick,
+                        frames_sent,
+                        command,
+                        policy_fallbacks,
+                    })
+                }
+            ),
             link_msg().prop_map(Body::Link),
         ]
     }

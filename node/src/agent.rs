@@ -11,14 +11,16 @@
 
 use crate::drops::{Cause, DropLog, Drops};
 use crate::inbox::{self, Incoming, Subscription};
+use crate::policies::PolicyArgs;
 use crate::session::{self, ZenohArgs};
 use crate::signal::{self, Stop};
-use crate::tags::{self, RxTag, SensorsTag, TxTag};
+use crate::tags::{self, EpisodeTag, RxTag, SensorsTag, TxTag};
 use crate::usage;
 use anyhow::Result;
+use hhma_agents::mission::uuv_controller;
 use hhma_agents::outbox::{link_between, Outbox};
-use hhma_agents::planner::{Oracle, PlannerKind};
-use hhma_agents::policy::PolicyFiles;
+use hhma_agents::planner::PlannerKind;
+use hhma_agents::policy::{PolicyError, PolicyFiles};
 use hhma_agents::uav::UavComputer;
 use hhma_agents::usv::UsvComputer;
 use hhma_agents::uuv::UuvComputer;
@@ -74,15 +76,19 @@ pub struct AgentArgs {
     pub zenoh: ZenohArgs,
 }
 
-/// `hhma-uuv` flags.
+/// `hhma-uuv` flags. Of the policy flags it uses `--moving-policy` (π^M; without
+/// it the geometric controller drives) and `--backend`.
 #[derive(Debug, clap::Parser)]
 #[command(name = "hhma-uuv", version, about = "UUV computer as a Zenoh agent")]
 pub struct UuvCli {
     #[command(flatten)]
     pub common: AgentArgs,
+    #[command(flatten)]
+    pub policies: PolicyArgs,
 }
 
-/// `hhma-usv` flags.
+/// `hhma-usv` flags. Of the policy flags it uses `--estimating-policy`,
+/// `--planning-policy` (with `--planner rl`) and `--backend`.
 #[derive(Debug, clap::Parser)]
 #[command(name = "hhma-usv", version, about = "USV computer as a Zenoh agent")]
 pub struct UsvCli {
@@ -91,6 +97,8 @@ pub struct UsvCli {
     /// Planner for the formation (the sim's `--planner`).
     #[arg(long, default_value = "oracle")]
     pub planner: String,
+    #[command(flatten)]
+    pub policies: PolicyArgs,
 }
 
 /// `hhma-uav` flags.
@@ -130,10 +138,20 @@ impl Computer {
             _ => return None,
         })
     }
+
+    /// Policy actions replaced by a safe default so far this episode.
+    fn fallbacks(&self) -> u64 {
+        match self {
+            Computer::Uuv(c) => c.fallbacks(),
+            Computer::Usv(c) => c.fallbacks(),
+            Computer::Uav(_) => 0,
+        }
+    }
 }
 
-/// How to build a fresh computer (at start and for every new episode).
-type Build = Box<dyn Fn() -> Computer>;
+/// How to build a fresh computer (at start and for every new episode, as the
+/// in-process loop does): loading policy files can fail.
+type Build = Box<dyn Fn() -> Result<Computer, PolicyError>>;
 
 /// One tick's inputs as they arrive.
 #[derive(Default)]
@@ -147,7 +165,7 @@ struct Agent {
     run: Run,
     build: Build,
     computer: Computer,
-    episode: Option<u32>,
+    episode: Option<EpisodeTag>,
     last_tick: Option<u64>,
     /// Whether the last sensors came from a real-time sim (no frame count).
     realtime: bool,
@@ -156,6 +174,8 @@ struct Agent {
     stepped: u64,
     tx: [Publisher<'static>; 2],
     actuators: Publisher<'static>,
+    /// The UAV's summaries for the HCC (`hcc/summary`).
+    hcc: Option<Publisher<'static>>,
 }
 
 fn link_index(link: Link) -> usize {
@@ -166,21 +186,49 @@ fn link_index(link: Link) -> usize {
 }
 
 impl Agent {
-    /// Moves to `episode` if it is newer; false for a message of an older one.
-    fn enter(&mut self, episode: u32) -> bool {
+    /// Moves to `episode` if it is newer, or from another sim; false for a
+    /// message of an older episode of this sim.
+    ///
+    /// # Errors
+    /// The fresh computer's policy files no longer load (the agent stops).
+    fn enter(&mut self, episode: EpisodeTag) -> Result<bool> {
         match self.episode {
-            Some(e) if episode < e => false,
-            Some(e) if episode == e => true,
-            _ => {
-                if self.episode.is_some() {
-                    tracing::info!("{}: episode {episode} begins, fresh computer", self.id);
+            Some(e) if e.sim == episode.sim && episode.episode < e.episode => Ok(false),
+            Some(e) if e == episode => Ok(true),
+            previous => {
+                // The computer built at start is fresh for the first episode.
+                if previous.is_some() {
+                    tracing::info!(
+                        "{}: episode {} of sim {:016x} begins, fresh computer",
+                        self.id,
+                        episode.episode,
+                        episode.sim
+                    );
+                    self.computer = (self.build)().map_err(|e| {
+                        anyhow::anyhow!(
+                            "{}: building the computer for episode {}: {e}",
+                            self.id,
+                            episode.episode
+                        )
+                    })?;
                 }
                 self.episode = Some(episode);
-                self.computer = (self.build)();
                 self.last_tick = None;
                 self.pending.clear();
-                true
+                Ok(true)
             }
+        }
+    }
+
+    /// The sim's liveliness token came or went. Inputs buffered for the old sim
+    /// will never complete: they are dropped. The next sensors name the sim's
+    /// instance, which resets the computer if it is a new one.
+    fn sim_liveliness(&mut self, alive: bool) {
+        if alive {
+            tracing::info!("{}: the sim is up", self.id);
+        } else {
+            tracing::warn!("{}: the sim is gone; waiting for it to come back", self.id);
+            self.pending.clear();
         }
     }
 
@@ -203,91 +251,21 @@ impl Agent {
     }
 
     /// Files one sample; returns the tick it may have completed.
-    fn intake(&mut self, key: &str, payload: &[u8], attachment: Option<&[u8]>) -> Option<u64> {
-        let parsed = match Key::parse(&self.run, key) {
-            Ok(k) => k,
-            Err(e) => {
-                self.drops.drop(Cause::UnknownKey, key, e);
-                return None;
-            }
-        };
-        let env = match wire::decode(payload) {
-            Ok(env) => env,
-            Err(e) => {
-                self.drops.drop(Cause::Undecodable, key, e);
-                return None;
-            }
+    fn intake(
+        &mut self,
+        key: &str,
+        payload: &[u8],
+        attachment: Option<&[u8]>,
+    ) -> Result<Option<u64>> {
+        let Some((parsed, env)) = inbox::open(&self.run, &mut self.drops, key, payload) else {
+            return Ok(None);
         };
         match parsed {
-            Key::Sensors(v) if v == self.id => {
-                let tag: SensorsTag = match tags::decode(attachment, "SensorsTag") {
-                    Ok(t) => t,
-                    Err(e) => {
-                        self.drops.drop(Cause::BadTag, key, e);
-                        return None;
-                    }
-                };
-                if env.sender != self.id
-                    || matches!(
-                        env.body,
-                        Body::Link(_) | Body::Clock(_) | Body::Actuators(_)
-                    )
-                {
-                    self.drops.drop(
-                        Cause::Mismatch,
-                        key,
-                        format!("expected sensors of {}", self.id),
-                    );
-                    return None;
-                }
-                if !self.enter(tag.episode) || self.is_past(env.tick) {
-                    self.drops.drop(
-                        Cause::Late,
-                        key,
-                        format!("sensors of episode {} tick {}", tag.episode, env.tick),
-                    );
-                    return None;
-                }
-                self.realtime = tag.rx_frames.is_none();
-                self.slot(env.tick).sensors = Some((env.body, tag.rx_frames));
-                Some(env.tick)
-            }
-            Key::LinkRx { dst, .. } if dst == self.id => {
-                let tag: RxTag = match tags::decode(attachment, "RxTag") {
-                    Ok(t) => t,
-                    Err(e) => {
-                        self.drops.drop(Cause::BadTag, key, e);
-                        return None;
-                    }
-                };
-                let Body::Link(msg) = env.body else {
-                    self.drops
-                        .drop(Cause::Mismatch, key, "expected a link message");
-                    return None;
-                };
-                if !self.enter(tag.episode) {
-                    self.drops.drop(
-                        Cause::Late,
-                        key,
-                        format!("frame of episode {}", tag.episode),
-                    );
-                    return None;
-                }
-                // In real time a frame that arrives after its step goes to the next.
-                let tick = match self.last_tick {
-                    Some(last) if tag.tick <= last && self.realtime => last + 1,
-                    Some(last) if tag.tick <= last => {
-                        self.drops.drop(
-                            Cause::Late,
-                            key,
-                            format!("frame for tick {}, stepped {last}", tag.tick),
-                        );
-                        return None;
-                    }
-                    _ => tag.tick,
-                };
-                self.slot(tick).frames.insert(tag.index, (env.sender, msg));
-                Some(tick)
+            Key::Sensors(v) if v == self.id => self.sensors(key, env, attachment),
+            Key::LinkRx { dst, .. } if dst == self.id => self.frame(key, env, attachment),
+            Key::HccOverride if self.id == VehicleId::Uav => {
+                self.operator(key, env);
+                Ok(None)
             }
             _ => {
                 self.drops.drop(
@@ -295,9 +273,95 @@ impl Agent {
                     key,
                     format!("expected {}'s sensors or rx keys", self.id),
                 );
-                None
+                Ok(None)
             }
         }
+    }
+
+    fn sensors(
+        &mut self,
+        key: &str,
+        env: Envelope,
+        attachment: Option<&[u8]>,
+    ) -> Result<Option<u64>> {
+        let Some(tag) = inbox::tag::<SensorsTag>(&mut self.drops, key, attachment, "SensorsTag")
+        else {
+            return Ok(None);
+        };
+        if env.sender != self.id
+            || matches!(
+                env.body,
+                Body::Link(_) | Body::Clock(_) | Body::Actuators(_)
+            )
+        {
+            let why = format!("expected sensors of {}", self.id);
+            self.drops.drop(Cause::Mismatch, key, why);
+            return Ok(None);
+        }
+        if !self.enter(tag.episode)? || self.is_past(env.tick) {
+            let why = format!(
+                "sensors of episode {} tick {}",
+                tag.episode.episode, env.tick
+            );
+            self.drops.drop(Cause::Late, key, why);
+            return Ok(None);
+        }
+        self.realtime = tag.rx_frames.is_none();
+        self.slot(env.tick).sensors = Some((env.body, tag.rx_frames));
+        Ok(Some(env.tick))
+    }
+
+    /// An operator override from the HCC: the UAV computer sends it on to the
+    /// USV at its next step.
+    fn operator(&mut self, key: &str, env: Envelope) {
+        let (Body::Link(LinkMsg::Override(o)), Computer::Uav(uav)) = (env.body, &mut self.computer)
+        else {
+            return self
+                .drops
+                .drop(Cause::Mismatch, key, "expected an operator Override");
+        };
+        if uav.relay(o) {
+            tracing::info!("{}: relaying the operator's {o:?}", self.id);
+        } else {
+            let why = format!(
+                "override for formation {}, not in the scenario",
+                o.formation
+            );
+            self.drops.drop(Cause::Mismatch, key, why);
+        }
+    }
+
+    fn frame(
+        &mut self,
+        key: &str,
+        env: Envelope,
+        attachment: Option<&[u8]>,
+    ) -> Result<Option<u64>> {
+        let Some(tag) = inbox::tag::<RxTag>(&mut self.drops, key, attachment, "RxTag") else {
+            return Ok(None);
+        };
+        let Body::Link(msg) = env.body else {
+            self.drops
+                .drop(Cause::Mismatch, key, "expected a link message");
+            return Ok(None);
+        };
+        if !self.enter(tag.episode)? {
+            let why = format!("frame of episode {}", tag.episode.episode);
+            self.drops.drop(Cause::Late, key, why);
+            return Ok(None);
+        }
+        // In real time a frame that arrives after its step goes to the next.
+        let tick = match self.last_tick {
+            Some(last) if tag.tick <= last && self.realtime => last + 1,
+            Some(last) if tag.tick <= last => {
+                let why = format!("frame for tick {}, stepped {last}", tag.tick);
+                self.drops.drop(Cause::Late, key, why);
+                return Ok(None);
+            }
+            _ => tag.tick,
+        };
+        self.slot(tick).frames.insert(tag.index, (env.sender, msg));
+        Ok(Some(tick))
     }
 
     /// Steps tick `t` if its inputs are complete, and publishes the outcome.
@@ -359,12 +423,24 @@ impl Agent {
                 tick: t,
                 frames_sent: sent,
                 command: outbox.command,
+                policy_fallbacks: self.computer.fallbacks(),
             }),
         };
         self.actuators
             .put(wire::encode(&env))
             .await
-            .map_err(|e| anyhow::anyhow!("publishing on '{}': {e}", self.actuators.key_expr()))
+            .map_err(|e| anyhow::anyhow!("publishing on '{}': {e}", self.actuators.key_expr()))?;
+        if let (Some(hcc), Computer::Uav(uav)) = (&self.hcc, &self.computer) {
+            let env = Envelope {
+                tick: t,
+                sender: self.id,
+                body: Body::Link(LinkMsg::Hcc(uav.hcc_summary(t))),
+            };
+            hcc.put(wire::encode(&env))
+                .await
+                .map_err(|e| anyhow::anyhow!("publishing on '{}': {e}", hcc.key_expr()))?;
+        }
+        Ok(())
     }
 }
 
@@ -409,32 +485,36 @@ fn vehicle(role: Role, id: &str, sc: &Scenario) -> Result<VehicleId> {
     Ok(v)
 }
 
-async fn run(role: Role, args: AgentArgs, planner: Option<String>) -> Result<()> {
+/// What the binary's flags say to build, beyond the common ones.
+struct Spec {
+    /// The USV's planner (`None` for the other roles).
+    planner: Option<String>,
+    files: PolicyFiles,
+}
+
+async fn run(role: Role, args: AgentArgs, spec: Spec) -> Result<()> {
     let sc = Scenario::from_file(&args.config).map_err(usage)?;
     let id = vehicle(role, &args.id, &sc)?;
     let run = Run::new(args.run.clone()).map_err(usage)?;
-    let build: Build = match (role, id) {
-        (Role::Usv, VehicleId::Usv { f }) => {
-            let name = planner.unwrap_or_else(|| "oracle".to_string());
+    let files = spec.files;
+    let build: Build = match id {
+        VehicleId::Usv { f } => {
+            let name = spec.planner.unwrap_or_else(|| "oracle".to_string());
             let kind: PlannerKind = name.parse().map_err(usage)?;
-            if kind.needs_policies() {
-                return Err(usage(
-                    "--planner rl: the Zenoh agents take no policy files yet; run it in process (hhma episode/eval --planner rl)",
-                ));
-            }
-            // Only the rl planner loads files, so building the others cannot fail.
-            let files = PolicyFiles::geometric();
-            kind.build(&sc, f as usize, &files).map_err(usage)?;
             Box::new(move || {
-                let planner = kind
-                    .build(&sc, f as usize, &files)
-                    .unwrap_or_else(|_| Box::new(Oracle));
-                Computer::Usv(Box::new(UsvComputer::new(f, &sc, planner)))
+                let planner = kind.build(&sc, f as usize, &files)?;
+                Ok(Computer::Usv(Box::new(UsvComputer::new(f, &sc, planner))))
             })
         }
-        (Role::Uuv, _) => Box::new(move || Computer::Uuv(UuvComputer::new(id, &sc, None))),
-        _ => Box::new(move || Computer::Uav(UavComputer::new(&sc))),
+        VehicleId::Uuv { .. } => Box::new(move || {
+            let controller = uuv_controller(&sc, &files)?;
+            Ok(Computer::Uuv(UuvComputer::new(id, &sc, controller)))
+        }),
+        VehicleId::Uav => Box::new(move || Ok(Computer::Uav(UavComputer::new(&sc)))),
     };
+    // A policy file that is missing or breaks its contract is refused here, once,
+    // before the agent joins: exit code 2 and the contract in one line.
+    let computer = build().map_err(usage)?;
     let mut stop: Stop = signal::stop_on_signals()?;
     let cfg = session::config(&args.zenoh, WhatAmI::Client, None)?;
     let what = format!("{} {id}", role.binary());
@@ -463,10 +543,14 @@ async fn run(role: Role, args: AgentArgs, planner: Option<String>) -> Result<()>
                 dst: id,
             }
             .to_keyexpr(&run),
-            txc,
+            txc.clone(),
         )
         .await?,
+        // The sim's token: its loss is logged, and the agent waits (its session
+        // keeps retrying the router) for the sim that comes back.
+        inbox::liveliness(&session, &Key::SimAlive.to_keyexpr(&run), txc.clone()).await?,
     ];
+    let txc_hcc = txc;
     let tx = [
         publisher(
             &session,
@@ -488,6 +572,23 @@ async fn run(role: Role, args: AgentArgs, planner: Option<String>) -> Result<()>
         .await?,
     ];
     let actuators = publisher(&session, Key::Actuators(id).to_keyexpr(&run)).await?;
+    let mut subs = subs;
+    let hcc = match id {
+        VehicleId::Uav => {
+            subs.push(
+                inbox::subscribe(&session, &Key::HccOverride.to_keyexpr(&run), txc_hcc).await?,
+            );
+            let key = Key::HccSummary.to_keyexpr(&run);
+            // Best effort: a slow HCC must never hold a lockstep tick.
+            let p = session
+                .declare_publisher(key.clone())
+                .congestion_control(CongestionControl::Drop)
+                .await
+                .map_err(|e| anyhow::anyhow!("declaring a publisher on '{key}': {e}"))?;
+            Some(p)
+        }
+        _ => None,
+    };
     let alive = Key::Alive(id).to_keyexpr(&run);
     let token = session
         .liveliness()
@@ -498,7 +599,7 @@ async fn run(role: Role, args: AgentArgs, planner: Option<String>) -> Result<()>
     let mut agent = Agent {
         id,
         run,
-        computer: build(),
+        computer,
         build,
         episode: None,
         last_tick: None,
@@ -508,6 +609,7 @@ async fn run(role: Role, args: AgentArgs, planner: Option<String>) -> Result<()>
         stepped: 0,
         tx,
         actuators,
+        hcc,
     };
     loop {
         tokio::select! {
@@ -515,11 +617,11 @@ async fn run(role: Role, args: AgentArgs, planner: Option<String>) -> Result<()>
             _ = signal::stopped(&mut stop) => break,
             m = rx.recv() => match m {
                 Some(Incoming::Sample { key, payload, attachment }) => {
-                    if let Some(t) = agent.intake(&key, &payload, attachment.as_deref()) {
+                    if let Some(t) = agent.intake(&key, &payload, attachment.as_deref())? {
                         agent.try_step(t).await?;
                     }
                 }
-                Some(Incoming::Liveliness { .. }) => {}
+                Some(Incoming::Liveliness { alive, .. }) => agent.sim_liveliness(alive),
                 None => break,
             },
         }
@@ -534,8 +636,10 @@ async fn run(role: Role, args: AgentArgs, planner: Option<String>) -> Result<()>
         ticks: agent.stepped,
         dropped: agent.drops.counts().clone(),
     };
-    let Agent { tx, actuators, .. } = agent;
-    drop((tx, actuators));
+    let Agent {
+        tx, actuators, hcc, ..
+    } = agent;
+    drop((tx, actuators, hcc));
     session
         .close()
         .await
@@ -551,13 +655,35 @@ async fn run(role: Role, args: AgentArgs, planner: Option<String>) -> Result<()>
 pub fn main(role: Role) -> std::process::ExitCode {
     use clap::Parser;
     crate::init_logging();
-    let (args, planner) = match role {
-        Role::Uuv => (UuvCli::parse().common, None),
+    let (args, spec) = match role {
+        Role::Uuv => {
+            let c = UuvCli::parse();
+            let files = c.policies.given();
+            (
+                c.common,
+                Spec {
+                    planner: None,
+                    files,
+                },
+            )
+        }
         Role::Usv => {
             let c = UsvCli::parse();
-            (c.common, Some(c.planner))
+            let files = c.policies.given();
+            let planner = Some(c.planner);
+            (c.common, Spec { planner, files })
         }
-        Role::Uav => (UavCli::parse().common, None),
+        // The UAV runs no policy.
+        Role::Uav => {
+            let files = PolicyFiles::geometric();
+            (
+                UavCli::parse().common,
+                Spec {
+                    planner: None,
+                    files,
+                },
+            )
+        }
     };
-    crate::exit_code(crate::sim::runtime().and_then(|rt| rt.block_on(run(role, args, planner))))
+    crate::exit_code(crate::sim::runtime().and_then(|rt| rt.block_on(run(role, args, spec))))
 }

@@ -67,3 +67,35 @@ pub async fn liveliness(
         .map_err(|e| err(key, e))?;
     Ok(sub)
 }
+
+/// The key and envelope of a sample, or `None` after counting why it cannot be
+/// used (a key outside the scheme, bytes that are not an envelope): the prologue
+/// every node's intake starts with.
+pub fn open(
+    run: &hhma_links::Run,
+    drops: &mut crate::drops::DropLog,
+    key: &str,
+    payload: &[u8],
+) -> Option<(hhma_links::Key, hhma_links::wire::Envelope)> {
+    use crate::drops::Cause;
+    let parsed = hhma_links::Key::parse(run, key)
+        .map_err(|e| drops.drop(Cause::UnknownKey, key, e))
+        .ok()?;
+    let env = hhma_links::wire::decode(payload)
+        .map_err(|e| drops.drop(Cause::Undecodable, key, e))
+        .ok()?;
+    Some((parsed, env))
+}
+
+/// The sample's attachment as the tag `what`, or `None` after counting a
+/// [`Cause::BadTag`](crate::drops::Cause::BadTag) drop.
+pub fn tag<T: serde::de::DeserializeOwned>(
+    drops: &mut crate::drops::DropLog,
+    key: &str,
+    attachment: Option<&[u8]>,
+    what: &'static str,
+) -> Option<T> {
+    crate::tags::decode(attachment, what)
+        .map_err(|e| drops.drop(crate::drops::Cause::BadTag, key, e))
+        .ok()
+}

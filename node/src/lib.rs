@@ -17,7 +17,9 @@
 
 pub mod agent;
 pub mod drops;
+pub mod hcc;
 pub mod inbox;
+pub mod policies;
 pub mod session;
 pub mod signal;
 pub mod sim;

@@ -20,7 +20,7 @@ use crate::drops::{Cause, DropLog, Drops};
 use crate::inbox::{self, Incoming, Subscription};
 use crate::session::{self, ZenohArgs, DEFAULT_ENDPOINT};
 use crate::signal::{self, Stop};
-use crate::tags::{self, RxTag, SensorsTag, TxTag};
+use crate::tags::{self, EpisodeTag, RxTag, SensorsTag, TxTag};
 use crate::usage;
 use anyhow::{Context, Result};
 use hhma_agents::mission::{EpisodeResult, EpisodeSpec, Ocean};
@@ -202,6 +202,9 @@ impl Report {
 struct Node {
     session: Session,
     run: Run,
+    /// This process's instance id (random): agents reset on a new one.
+    instance: u64,
+    _token: zenoh::liveliness::LivelinessToken,
     inbox: mpsc::UnboundedReceiver<Incoming>,
     _subs: Vec<Subscription>,
     stop: Stop,
@@ -295,9 +298,24 @@ impl Node {
             }
         }
         let clock = publisher(&session, Key::Clock.to_keyexpr(&run)).await?;
+        let alive = Key::SimAlive.to_keyexpr(&run);
+        let token = session
+            .liveliness()
+            .declare_token(alive.clone())
+            .await
+            .map_err(|e| anyhow::anyhow!("declaring the liveliness token '{alive}': {e}"))?;
+        // std's RandomState draws its keys from the OS: a fresh value per process.
+        let instance = {
+            use std::hash::{BuildHasher, Hasher};
+            std::collections::hash_map::RandomState::new()
+                .build_hasher()
+                .finish()
+        };
         let node = Node {
             session,
             run,
+            instance,
+            _token: token,
             inbox,
             _subs: subs,
             stop: signal::stop_on_signals()?,
@@ -346,6 +364,8 @@ impl Node {
     /// Liveliness changes; anything else under `alive` is not ours.
     fn liveliness(&mut self, key: &str, alive: bool) {
         match Key::parse(&self.run, key) {
+            // The sim's own token (or a stale one of an earlier sim).
+            Ok(Key::SimAlive) => {}
             Ok(Key::Alive(v)) => {
                 if alive {
                     tracing::info!("{v} is alive");
@@ -365,20 +385,7 @@ impl Node {
     /// Reads an actuator message or a transmitted frame; anything malformed is
     /// counted and dropped here.
     fn input(&mut self, key: &str, payload: &[u8], attachment: Option<&[u8]>) -> Option<Input> {
-        let parsed = match Key::parse(&self.run, key) {
-            Ok(k) => k,
-            Err(e) => {
-                self.drops.drop(Cause::UnknownKey, key, e);
-                return None;
-            }
-        };
-        let env: Envelope = match wire::decode(payload) {
-            Ok(env) => env,
-            Err(e) => {
-                self.drops.drop(Cause::Undecodable, key, e);
-                return None;
-            }
-        };
+        let (parsed, env) = inbox::open(&self.run, &mut self.drops, key, payload)?;
         match parsed {
             Key::Actuators(v) => {
                 let Body::Actuators(a) = env.body else {
@@ -408,13 +415,7 @@ impl Node {
                     );
                     return None;
                 }
-                let tag: TxTag = match tags::decode(attachment, "TxTag") {
-                    Ok(t) => t,
-                    Err(e) => {
-                        self.drops.drop(Cause::BadTag, key, e);
-                        return None;
-                    }
-                };
+                let tag: TxTag = inbox::tag(&mut self.drops, key, attachment, "TxTag")?;
                 if link_between(src, tag.dst) != Some(link) {
                     self.drops.drop(
                         Cause::Mismatch,
@@ -513,7 +514,7 @@ impl Node {
     /// numbering them per receiver with `index`.
     async fn publish_rx(
         &self,
-        episode: u32,
+        episode: EpisodeTag,
         tick: u64,
         deliveries: Vec<hhma_agents::mission::Delivered>,
         index: &mut BTreeMap<VehicleId, u32>,
@@ -536,7 +537,7 @@ impl Node {
     #[allow(clippy::too_many_arguments)]
     async fn publish_tick(
         &self,
-        episode: u32,
+        episode: EpisodeTag,
         tick: u64,
         now: f64,
         sensing: &Sensing,
@@ -714,6 +715,103 @@ impl StatusClock {
     }
 }
 
+/// One episode in progress, whatever the clock: the ocean and the per-vehicle
+/// bookkeeping (held commands, misses, policy fallbacks) both clocks keep.
+struct Episode<'s> {
+    spec: &'s EpisodeSpec<'s>,
+    number: u64,
+    tag: EpisodeTag,
+    ocean: Ocean,
+    ids: &'s [VehicleId],
+    started: Instant,
+    status: StatusClock,
+    /// Each vehicle's latest command, applied again when it misses a tick.
+    held: BTreeMap<VehicleId, Command>,
+    misses: BTreeMap<VehicleId, u64>,
+    /// Each vehicle's latest reported policy-fallback count (cumulative).
+    fallbacks: BTreeMap<VehicleId, u64>,
+}
+
+impl<'s> Episode<'s> {
+    /// Builds the episode's ocean, then waits for every vehicle's token.
+    async fn start(
+        node: &mut Node,
+        spec: &'s EpisodeSpec<'s>,
+        pace: &Pace,
+        ids: &'s [VehicleId],
+    ) -> Result<Episode<'s>> {
+        let ocean = Ocean::new(spec);
+        node.await_vehicles(ids, pace.wait_agents).await?;
+        let episode = u32::try_from(pace.episode).context("more than 2³² episodes")?;
+        Ok(Episode {
+            spec,
+            number: pace.episode,
+            tag: EpisodeTag {
+                sim: node.instance,
+                episode,
+            },
+            ocean,
+            ids,
+            started: Instant::now(),
+            status: StatusClock::new(pace.status_every),
+            held: ids.iter().map(|&v| (v, Command::Hold)).collect(),
+            misses: ids.iter().map(|&v| (v, 0)).collect(),
+            fallbacks: BTreeMap::new(),
+        })
+    }
+
+    /// Takes `v`'s actuators as its command from now on.
+    fn apply(&mut self, v: VehicleId, a: &Actuators) {
+        self.held.insert(v, a.command);
+        self.fallbacks.insert(v, a.policy_fallbacks);
+    }
+
+    /// Applies every vehicle's command for one dt — counting a miss for each
+    /// vehicle not in `fresh` — and prints a status line when one is due.
+    fn advance(&mut self, node: &Node, tick: u64, fresh: &BTreeSet<VehicleId>) -> Result<()> {
+        let mut commands = Vec::with_capacity(self.ids.len());
+        for v in self.ids {
+            if !fresh.contains(v) {
+                *self.misses.entry(*v).or_default() += 1;
+            }
+            commands.push(self.held[v]);
+        }
+        self.ocean.advance(&commands);
+        self.status
+            .tick(node, self.spec, self.number, tick, &self.misses)
+    }
+
+    /// The episode's line: the ocean's result with the fallbacks the agents
+    /// reported, and the transport's counters.
+    fn finish(
+        self,
+        node: &Node,
+        clock: ClockMode,
+        late: u64,
+        realtime: Option<RealtimeStats>,
+    ) -> SimEpisode {
+        let wall_s = self.started.elapsed().as_secs_f64();
+        let mut result = self.ocean.finish();
+        result.policy_fallbacks = self.fallbacks.values().sum();
+        let trace = self.spec.record.then(|| std::mem::take(&mut result.trace));
+        SimEpisode {
+            ticks_per_s: result.ticks as f64 / wall_s.max(1e-9),
+            result,
+            misses: self
+                .misses
+                .into_iter()
+                .map(|(v, n)| (v.to_string(), n))
+                .collect(),
+            clock,
+            late,
+            dropped: node.drops.counts().clone(),
+            realtime,
+            wall_s,
+            trace,
+        }
+    }
+}
+
 async fn lockstep_episode(
     node: &mut Node,
     spec: &EpisodeSpec<'_>,
@@ -721,21 +819,14 @@ async fn lockstep_episode(
     ids: &[VehicleId],
     tick_timeout: Duration,
 ) -> Result<SimEpisode> {
-    let episode = pace.episode;
-    let mut ocean = Ocean::new(spec);
-    node.await_vehicles(ids, pace.wait_agents).await?;
-    let ep32 = u32::try_from(episode).context("more than 2³² episodes")?;
-    let started = Instant::now();
-    let mut status = StatusClock::new(pace.status_every);
-    let mut held: BTreeMap<VehicleId, Command> = ids.iter().map(|&v| (v, Command::Hold)).collect();
-    let mut misses: BTreeMap<VehicleId, u64> = ids.iter().map(|&v| (v, 0)).collect();
-    while let Some(sensing) = ocean.sense() {
-        let (tick, now) = (ocean.world().tick(), ocean.world().time());
-        let deliveries = ocean.deliver(now);
+    let mut ep = Episode::start(node, spec, pace, ids).await?;
+    while let Some(sensing) = ep.ocean.sense() {
+        let (tick, now) = (ep.ocean.world().tick(), ep.ocean.world().time());
+        let deliveries = ep.ocean.deliver(now);
         // A vehicle that joins during the tick missed its sensors: wait for it
         // from the next tick on.
         let expected = node.live.clone();
-        node.publish_tick(ep32, tick, now, &sensing, deliveries, ids, true)
+        node.publish_tick(ep.tag, tick, now, &sensing, deliveries, ids, true)
             .await?;
         let mut reports: BTreeMap<VehicleId, Report> =
             ids.iter().map(|&v| (v, Report::default())).collect();
@@ -755,43 +846,28 @@ async fn lockstep_episode(
                 }) => node.intake(&key, &payload, attachment.as_deref(), tick, &mut reports),
                 Wake::Message(Incoming::Liveliness { key, alive }) => node.liveliness(&key, alive),
                 Wake::Deadline => break,
-                Wake::Stop => anyhow::bail!("interrupted at tick {tick} of episode {episode}"),
+                Wake::Stop => anyhow::bail!("interrupted at tick {tick} of episode {}", ep.number),
             }
         }
-        let mut commands = Vec::with_capacity(ids.len());
+        // Frames go to the emulator in the ocean's vehicle order (formation by
+        // formation, not VehicleId order), then frame order, as the in-process
+        // loop submits them.
+        let mut fresh = BTreeSet::new();
         for &v in ids {
             let r = reports.remove(&v).unwrap_or_default();
-            if r.complete() {
-                let a = r.actuators.expect("complete reports have actuators");
-                for (_, (dst, payload)) in r.frames.into_iter().take(a.frames_sent as usize) {
-                    ocean.submit(v, dst, payload);
-                }
-                held.insert(v, a.command);
-            } else {
-                *misses.entry(v).or_default() += 1;
+            if !r.complete() {
+                continue;
             }
-            commands.push(held[&v]);
+            let a = r.actuators.expect("complete reports have actuators");
+            for (_, (dst, payload)) in r.frames.into_iter().take(a.frames_sent as usize) {
+                ep.ocean.submit(v, dst, payload);
+            }
+            ep.apply(v, &a);
+            fresh.insert(v);
         }
-        ocean.advance(&commands);
-        status.tick(node, spec, episode, tick, &misses)?;
+        ep.advance(node, tick, &fresh)?;
     }
-    let wall_s = started.elapsed().as_secs_f64();
-    let mut result = ocean.finish();
-    let trace = spec.record.then(|| std::mem::take(&mut result.trace));
-    Ok(SimEpisode {
-        ticks_per_s: result.ticks as f64 / wall_s.max(1e-9),
-        result,
-        misses: misses
-            .into_iter()
-            .map(|(v, n)| (v.to_string(), n))
-            .collect(),
-        clock: ClockMode::Lockstep,
-        late: 0,
-        dropped: node.drops.counts().clone(),
-        realtime: None,
-        wall_s,
-        trace,
-    })
+    Ok(ep.finish(node, ClockMode::Lockstep, 0, None))
 }
 
 /// Milliseconds by which `actual` is past `scheduled` (0 when early).
@@ -806,33 +882,27 @@ async fn realtime_episode(
     ids: &[VehicleId],
     speed: f64,
 ) -> Result<SimEpisode> {
-    let episode = pace.episode;
-    let mut ocean = Ocean::new(spec);
-    node.await_vehicles(ids, pace.wait_agents).await?;
-    let ep32 = u32::try_from(episode).context("more than 2³² episodes")?;
+    let mut ep = Episode::start(node, spec, pace, ids).await?;
     let dt = spec.scenario.mission.dt;
-    let started = Instant::now();
+    let started = ep.started;
     // Wall instant of simulated time `t`.
     let wall = |t: f64| started + Duration::from_secs_f64(t / speed);
-    let mut status = StatusClock::new(pace.status_every);
-    let mut held: BTreeMap<VehicleId, Command> = ids.iter().map(|&v| (v, Command::Hold)).collect();
-    let mut misses: BTreeMap<VehicleId, u64> = ids.iter().map(|&v| (v, 0)).collect();
     let mut rx_index: BTreeMap<VehicleId, u32> = BTreeMap::new();
     let (mut jitter, mut frame_error) = (Vec::new(), Vec::new());
     let mut late = 0u64;
-    while let Some(sensing) = ocean.sense() {
-        let (tick, now) = (ocean.world().tick(), ocean.world().time());
+    while let Some(sensing) = ep.ocean.sense() {
+        let (tick, now) = (ep.ocean.world().tick(), ep.ocean.world().time());
         jitter.push(late_ms(Instant::now(), wall(now)));
-        let due = ocean.deliver(now);
-        node.publish_rx(ep32, tick, due, &mut rx_index).await?;
-        node.publish_tick(ep32, tick, now, &sensing, Vec::new(), ids, false)
+        let due = ep.ocean.deliver(now);
+        node.publish_rx(ep.tag, tick, due, &mut rx_index).await?;
+        node.publish_tick(ep.tag, tick, now, &sensing, Vec::new(), ids, false)
             .await?;
         let end = now + dt;
         let mut fresh: BTreeSet<VehicleId> = BTreeSet::new();
         loop {
             // Frames due inside this tick go out at their arrival time, for the
             // receiver's next step; the rest wait for a later tick.
-            let next = ocean.next_due().filter(|&at| at < end).unwrap_or(end);
+            let next = ep.ocean.next_due().filter(|&at| at < end).unwrap_or(end);
             match node.wait(Some(wall(next))).await {
                 Wake::Message(Incoming::Sample {
                     key,
@@ -843,7 +913,7 @@ async fn realtime_episode(
                         continue;
                     };
                     let (v, t) = input.origin();
-                    if !held.contains_key(&v) || t > tick {
+                    if !ep.held.contains_key(&v) || t > tick {
                         node.drops.drop(
                             Cause::Mismatch,
                             &key,
@@ -853,7 +923,7 @@ async fn realtime_episode(
                     }
                     match input {
                         Input::Actuators(_, a) => {
-                            held.insert(v, a.command);
+                            ep.apply(v, &a);
                             if t == tick {
                                 fresh.insert(v);
                             } else {
@@ -861,56 +931,32 @@ async fn realtime_episode(
                             }
                         }
                         Input::Frame { tag, payload, .. } => {
-                            ocean.submit(v, tag.dst, payload);
+                            ep.ocean.submit(v, tag.dst, payload);
                         }
                     }
                 }
                 Wake::Message(Incoming::Liveliness { key, alive }) => node.liveliness(&key, alive),
                 Wake::Deadline if next >= end => break,
                 Wake::Deadline => {
-                    let due = ocean.deliver(next);
+                    let due = ep.ocean.deliver(next);
                     let sent = Instant::now();
                     frame_error.extend(due.iter().map(|d| late_ms(sent, wall(d.at))));
-                    node.publish_rx(ep32, tick + 1, due, &mut rx_index).await?;
+                    node.publish_rx(ep.tag, tick + 1, due, &mut rx_index)
+                        .await?;
                 }
-                Wake::Stop => anyhow::bail!("interrupted at tick {tick} of episode {episode}"),
+                Wake::Stop => anyhow::bail!("interrupted at tick {tick} of episode {}", ep.number),
             }
         }
-        let commands: Vec<Command> = ids
-            .iter()
-            .map(|v| {
-                if !fresh.contains(v) {
-                    *misses.entry(*v).or_default() += 1;
-                }
-                held[v]
-            })
-            .collect();
-        ocean.advance(&commands);
-        status.tick(node, spec, episode, tick, &misses)?;
+        ep.advance(node, tick, &fresh)?;
     }
-    let wall_s = started.elapsed().as_secs_f64();
-    let mut result = ocean.finish();
-    let trace = spec.record.then(|| std::mem::take(&mut result.trace));
     let frames = frame_error.len();
-    Ok(SimEpisode {
-        ticks_per_s: result.ticks as f64 / wall_s.max(1e-9),
-        result,
-        misses: misses
-            .into_iter()
-            .map(|(v, n)| (v.to_string(), n))
-            .collect(),
-        clock: ClockMode::Realtime,
-        late,
-        dropped: node.drops.counts().clone(),
-        realtime: Some(RealtimeStats {
-            tick_jitter_ms_p50: quantile(&mut jitter, 0.5),
-            tick_jitter_ms_p99: quantile(&mut jitter, 0.99),
-            frame_delay_error_ms_p99: quantile(&mut frame_error, 0.99),
-            frames,
-        }),
-        wall_s,
-        trace,
-    })
+    let stats = RealtimeStats {
+        tick_jitter_ms_p50: quantile(&mut jitter, 0.5),
+        tick_jitter_ms_p99: quantile(&mut jitter, 0.99),
+        frame_delay_error_ms_p99: quantile(&mut frame_error, 0.99),
+        frames,
+    };
+    Ok(ep.finish(node, ClockMode::Realtime, late, Some(stats)))
 }
 
 /// `hhma-sim`'s main: parses flags, runs, maps errors to exit codes.

@@ -5,7 +5,8 @@
 //! needs travels in the Zenoh attachment, postcard-encoded: the frame's receiver and
 //! its place in the sender's tick on `tx`; the delivery tick and order on `rx`; and
 //! on `sensors`, how many `rx` frames the vehicle must hold before it steps —
-//! Zenoh orders messages per key, not across keys (design.md "Zenoh").
+//! Zenoh orders messages per key, not across keys (design.md "Zenoh"). Sensors,
+//! deliveries and the clock name their episode with an [`EpisodeTag`].
 
 use hhma_links::VehicleId;
 use serde::de::DeserializeOwned;
@@ -20,10 +21,24 @@ pub struct TxTag {
     pub index: u32,
 }
 
+/// Which episode of which sim a message belongs to.
+///
+/// A restarted sim numbers its episodes from 0 again, so the episode number alone
+/// would make an agent that outlived the old sim take the new episode 0 for the
+/// one it was in (and drop its first ticks as late): the sim's instance tells them
+/// apart, and a new instance always means a fresh computer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EpisodeTag {
+    /// Random per sim process start.
+    pub sim: u64,
+    /// Episode number within that sim's run.
+    pub episode: u32,
+}
+
 /// Attachment of a frame the sim publishes on `link/<link>/rx/<dst>`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct RxTag {
-    pub episode: u32,
+    pub episode: EpisodeTag,
     /// The tick whose step receives the frame.
     pub tick: u64,
     /// Position among the frames delivered to this vehicle in that tick.
@@ -33,8 +48,8 @@ pub struct RxTag {
 /// Attachment of a sensors message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct SensorsTag {
-    /// Episode number within the sim's run: a new one resets the computer.
-    pub episode: u32,
+    /// A new episode (or a new sim) resets the computer.
+    pub episode: EpisodeTag,
     /// Lockstep: frames delivered to this vehicle for this tick; the computer steps
     /// once it holds all of them. Real time: `None`, step with what has arrived.
     pub rx_frames: Option<u32>,
@@ -85,7 +100,7 @@ mod tests {
         };
         assert_eq!(decode::<TxTag>(Some(&encode(&tx)), "TxTag"), Ok(tx));
         let s = SensorsTag {
-            episode: 2,
+            episode: EpisodeTag { sim: 9, episode: 2 },
             rx_frames: Some(4),
         };
         assert_eq!(decode::<SensorsTag>(Some(&encode(&s)), "SensorsTag"), Ok(s));
