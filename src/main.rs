@@ -187,6 +187,15 @@ struct BenchArgs {
     max_time: f64,
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Real-time runs: simulated seconds per wall second.
+    #[arg(long, default_value_t = 20.0)]
+    speed: f64,
+    /// Real-time runs: episode length in simulated seconds.
+    #[arg(long, default_value_t = 100.0)]
+    realtime_time: f64,
+    /// Real-time episodes per scenario (0: skip the real-time table).
+    #[arg(long, default_value_t = 1)]
+    realtime_episodes: u64,
     /// Scratch directory for the processes' scenario files.
     #[arg(long, default_value = "out/bench")]
     out: PathBuf,
@@ -435,15 +444,28 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
+/// Lockstep throughput (over Zenoh beside in-process), then real-time pacing
+/// (tick jitter, emulated-frame-delay error), medians over the episodes.
 fn cmd_bench(a: BenchArgs) -> Result<()> {
     let planner: PlannerKind = a.planner.parse().map_err(usage)?;
     let (_, policies) = resolve_policies(&a.policies, &[planner])?.remove(0);
+    let scenario = |cfg: &Path, max_time: f64| {
+        Scenario::from_file(cfg)
+            .and_then(|sc| sc.with_number("mission.max_time", max_time, Path::new("--max-time")))
+            .map_err(usage)
+    };
+    let over_zenoh = |plan: &run::RunPlan, cfg: &Path| -> Result<run::RunSummary> {
+        run::check(plan, false)?;
+        let z = run::zenoh(plan)?;
+        if !z.died.is_empty() {
+            anyhow::bail!("{}: {}", cfg.display(), z.died.join("; "));
+        }
+        Ok(z)
+    };
     println!("| scenario | vehicles | ticks/episode | lockstep over Zenoh (median ticks/s) | in-process (median ticks/s) |");
     println!("|---|---|---|---|---|");
     for cfg in &a.configs {
-        let sc = Scenario::from_file(cfg)
-            .and_then(|sc| sc.with_number("mission.max_time", a.max_time, Path::new("--max-time")))
-            .map_err(usage)?;
+        let sc = scenario(cfg, a.max_time)?;
         let plan = run::RunPlan {
             scenario: &sc,
             planner,
@@ -455,11 +477,7 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
             tick_timeout: 10.0,
             out: &a.out,
         };
-        run::check(&plan, false)?;
-        let z = run::zenoh(&plan)?;
-        if !z.died.is_empty() {
-            anyhow::bail!("{}: {}", cfg.display(), z.died.join("; "));
-        }
+        let z = over_zenoh(&plan, cfg)?;
         let i = run::in_process(&plan)?;
         let ticks = median(z.episodes.iter().map(|e| e.result.ticks as f64).collect());
         println!(
@@ -468,6 +486,45 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
             1 + sc.formations.len() * 4,
             median(z.episodes.iter().map(|e| e.ticks_per_s).collect()),
             median(i.episodes.iter().map(|e| e.ticks_per_s).collect()),
+        );
+    }
+    if a.realtime_episodes == 0 {
+        return Ok(());
+    }
+    println!();
+    println!("| scenario | speed | ticks | tick jitter p50 (ms) | tick jitter p99 (ms) | frame delay error p99 (ms) | frames |");
+    println!("|---|---|---|---|---|---|---|");
+    for cfg in &a.configs {
+        let sc = scenario(cfg, a.realtime_time)?;
+        let plan = run::RunPlan {
+            scenario: &sc,
+            planner,
+            policies: &policies,
+            seed: a.seed,
+            episodes: a.realtime_episodes,
+            clock: hhma_node::sim::ClockMode::Realtime,
+            speed: a.speed,
+            tick_timeout: 10.0,
+            out: &a.out,
+        };
+        let z = over_zenoh(&plan, cfg)?;
+        let rt: Vec<_> = z
+            .episodes
+            .iter()
+            .filter_map(|e| e.realtime.as_ref())
+            .collect();
+        let m = |f: fn(&hhma_node::sim::RealtimeStats) -> f64| {
+            median(rt.iter().map(|r| f(r)).collect())
+        };
+        println!(
+            "| {} | {}× | {:.0} | {:.2} | {:.2} | {:.2} | {:.0} |",
+            cfg.display(),
+            a.speed,
+            median(z.episodes.iter().map(|e| e.result.ticks as f64).collect()),
+            m(|r| r.tick_jitter_ms_p50),
+            m(|r| r.tick_jitter_ms_p99),
+            m(|r| r.frame_delay_error_ms_p99),
+            m(|r| r.frames as f64),
         );
     }
     Ok(())
@@ -522,7 +579,7 @@ fn main() -> ExitCode {
         Cmd::Run(a) => cmd_run(a),
         Cmd::Bench(a) => cmd_bench(a),
         Cmd::Inspect(a) => cmd_inspect(a),
-        Cmd::Hcc(a) => hhma_node::sim::runtime().and_then(|rt| rt.block_on(hhma_node::hcc::run(a))),
+        Cmd::Hcc(a) => hhma_node::block_on(hhma_node::hcc::run(a)),
         Cmd::Train(a) => train::run(a),
     };
     match result {

@@ -214,6 +214,16 @@ fn spawn(bin: &str, args: &[&str]) -> Node {
     Node { child, lines }
 }
 
+/// A node never outlives its test, even one that fails half-way.
+impl Drop for Node {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
 impl Node {
     /// The next stdout line as JSON, within `timeout`.
     fn next_json(&self, timeout: Duration) -> Value {
@@ -258,43 +268,69 @@ const VEHICLES: [(&str, &str); 5] = [
 ];
 
 fn agent(id: &str, bin: &str, cfg: &str, run: &str, ep: &str) -> Node {
-    spawn(
-        bin,
-        &[
-            "--id",
-            id,
-            "--config",
-            cfg,
-            "--run",
-            run,
-            "--connect",
-            ep,
-            "--planner",
-            "parallel",
-        ][..if id == "f0/usv" { 10 } else { 8 }],
-    )
+    agent_with(&[], id, bin, cfg, run, ep, &[])
+}
+
+/// An agent started behind `prefix` (e.g. `ip netns exec NS`), with `extra` flags.
+fn agent_with(
+    prefix: &[&str],
+    id: &str,
+    bin: &str,
+    cfg: &str,
+    run: &str,
+    ep: &str,
+    extra: &[&str],
+) -> Node {
+    let args = [
+        "--id",
+        id,
+        "--config",
+        cfg,
+        "--run",
+        run,
+        "--connect",
+        ep,
+        "--planner",
+        "parallel",
+    ];
+    let args = &args[..if id == "f0/usv" { 10 } else { 8 }];
+    let all: Vec<&str> = prefix
+        .iter()
+        .chain(std::iter::once(&bin))
+        .chain(args)
+        .chain(extra)
+        .copied()
+        .collect();
+    spawn(all[0], &all[1..])
 }
 
 fn sim(cfg: &str, run: &str, ep: &str, extra: &[&str]) -> Node {
-    let node = spawn(
-        env!("CARGO_BIN_EXE_hhma-sim"),
-        &[
-            &[
-                "--config",
-                cfg,
-                "--run",
-                run,
-                "--listen",
-                ep,
-                "--planner",
-                "parallel",
-                "--seed",
-                "7",
-            ][..],
-            extra,
-        ]
-        .concat(),
-    );
+    sim_with(&[], cfg, run, ep, extra)
+}
+
+/// The sim started behind `prefix` (e.g. `ip netns exec NS`), once it is ready.
+fn sim_with(prefix: &[&str], cfg: &str, run: &str, ep: &str, extra: &[&str]) -> Node {
+    let bin = env!("CARGO_BIN_EXE_hhma-sim");
+    let args = [
+        "--config",
+        cfg,
+        "--run",
+        run,
+        "--listen",
+        ep,
+        "--planner",
+        "parallel",
+        "--seed",
+        "7",
+    ];
+    let all: Vec<&str> = prefix
+        .iter()
+        .chain(std::iter::once(&bin))
+        .chain(&args)
+        .chain(extra)
+        .copied()
+        .collect();
+    let node = spawn(all[0], &all[1..]);
     let ready = node.next_json(Duration::from_secs(60));
     assert!(ready.get("ready").is_some(), "{ready}");
     node
@@ -348,20 +384,27 @@ fn junk_on_every_key_is_counted_and_changes_nothing() {
     let (status, _) = sim.stop();
     assert!(status.success(), "{status}");
     // And the episode is the in-process one: junk never reached the computers.
+    assert_eq!(e["result"], in_process_parallel_seed_7(&cfg, &d));
+}
+
+/// The in-process result of the episode the helpers' sim runs on `cfg`
+/// (planner parallel, seed 7): what a lockstep episode over Zenoh must equal.
+fn in_process_parallel_seed_7(cfg: &str, dir: &Path) -> Value {
+    let out = dir.join("in-process");
     let i = last_json(&hhma(&[
         "run",
         "--in-process",
         "--config",
-        &cfg,
+        cfg,
         "--planner",
         "parallel",
         "--seed",
         "7",
         "--json",
         "--out",
-        d.join("in-process").to_str().unwrap(),
+        out.to_str().unwrap(),
     ]));
-    assert_eq!(e["result"], i["episodes"][0]["result"]);
+    i["episodes"][0]["result"].clone()
 }
 
 /// Publishes junk on every key the nodes subscribe to until `stop`: random bytes,
@@ -571,20 +614,7 @@ fn the_agents_wait_for_a_restarted_sim_and_complete_its_episode() {
             "{id} stepped {ticks}: both sims' ticks"
         );
     }
-    let i = last_json(&hhma(&[
-        "run",
-        "--in-process",
-        "--config",
-        &cfg,
-        "--planner",
-        "parallel",
-        "--seed",
-        "7",
-        "--json",
-        "--out",
-        d.join("in-process").to_str().unwrap(),
-    ]));
-    assert_eq!(e["result"], i["episodes"][0]["result"]);
+    assert_eq!(e["result"], in_process_parallel_seed_7(&cfg, &d));
 }
 
 /// Runs `hhma hcc` against the run; its last stdout line (a summary) as JSON.
@@ -705,4 +735,229 @@ fn hcc_refuses_a_malformed_override() {
     let out = hhma(&["hcc", "--mtp", "f0/usv", "1,2,3"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("expected a UUV"));
+}
+
+/// How one side (the sim, or all five agents) is started: behind `prefix`
+/// (e.g. `ip netns exec NS`), on `endpoint` (`--listen` / `--connect`), with
+/// `extra` flags.
+struct Side<'a> {
+    prefix: &'a [&'a str],
+    endpoint: &'a str,
+    extra: &'a [&'a str],
+}
+
+/// One lockstep episode of `sim` and the five `agents`; the episode line, after
+/// every process stopped cleanly.
+fn episode_through(sim: Side, agents: Side, cfg: &str, run: &str) -> Value {
+    let extra = [&["--status-every", "0"], sim.extra].concat();
+    let node = sim_with(sim.prefix, cfg, run, sim.endpoint, &extra);
+    let started: Vec<Node> = VEHICLES
+        .iter()
+        .map(|(id, bin)| {
+            agent_with(
+                agents.prefix,
+                id,
+                bin,
+                cfg,
+                run,
+                agents.endpoint,
+                agents.extra,
+            )
+        })
+        .collect();
+    let e = episode(&node, Duration::from_secs(600));
+    for (a, (id, _)) in started.into_iter().zip(VEHICLES) {
+        let (status, report) = a.stop();
+        assert!(status.success(), "{id}: {status}");
+        assert!(report.unwrap()["ticks"].as_u64().unwrap() > 0, "{id}");
+    }
+    let (status, _) = node.stop();
+    assert!(status.success(), "{status}");
+    e
+}
+
+/// The shipped TLS example (configs/zenoh/*-tls.json5, certificates from
+/// scripts/tls-certs.sh) runs an episode with mutual TLS, and an agent without a
+/// client certificate is not let in.
+#[test]
+fn the_tls_example_configs_run_an_episode() {
+    let d = scratch("tls");
+    let certs = d.join("certs");
+    let gen = Command::new("bash")
+        .args(["scripts/tls-certs.sh", "--out", certs.to_str().unwrap()])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(
+        gen.status.success(),
+        "{}",
+        String::from_utf8_lossy(&gen.stderr)
+    );
+    // The example's paths point at configs/zenoh/certs; this test's certificates
+    // live in its scratch directory.
+    let localise = |name: &str| {
+        let src = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("configs/zenoh")
+            .join(name);
+        let text = std::fs::read_to_string(src).unwrap();
+        assert!(text.contains("configs/zenoh/certs/"), "{name}");
+        let p = d.join(name);
+        std::fs::write(
+            &p,
+            text.replace("configs/zenoh/certs", certs.to_str().unwrap()),
+        )
+        .unwrap();
+        p.to_string_lossy().into_owned()
+    };
+    let (router, client) = (localise("router-tls.json5"), localise("agent-tls.json5"));
+    let cfg = scenario(&d, &[("mission.max_time", 200.0)]);
+    let port = free_endpoint().rsplit(':').next().unwrap().to_string();
+    let listen = format!("tls/127.0.0.1:{port}");
+    let connect = format!("tls/localhost:{port}");
+    let e = episode_through(
+        Side {
+            prefix: &[],
+            endpoint: &listen,
+            extra: &["--zenoh-config", &router],
+        },
+        Side {
+            prefix: &[],
+            endpoint: &connect,
+            extra: &["--zenoh-config", &client],
+        },
+        &cfg,
+        "tls",
+    );
+    assert_eq!(e["result"]["ticks"], 200);
+    assert_eq!(total_misses(&e), 0, "{}", e["misses"]);
+    // Without its certificate, an HCC cannot reach the run: the override is
+    // never acknowledged.
+    let anonymous = d.join("anonymous.json5");
+    let text = std::fs::read_to_string(&client).unwrap();
+    let stripped: String = text
+        .lines()
+        .filter(|l| !l.contains("connect_certificate") && !l.contains("connect_private_key"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&anonymous, stripped).unwrap();
+    let sim = sim_with(
+        &[],
+        &cfg,
+        "tls",
+        &listen,
+        &["--zenoh-config", &router, "--status-every", "0"],
+    );
+    let out = hhma(&[
+        "hcc",
+        "--zenoh-config",
+        anonymous.to_str().unwrap(),
+        "--connect",
+        &connect,
+        "--run",
+        "tls",
+        "--clear",
+        "f0",
+        "--timeout",
+        "3",
+    ]);
+    assert!(
+        !out.status.success(),
+        "an HCC without a certificate got through"
+    );
+    drop(sim);
+}
+
+/// Network namespaces (root only): deleted on drop, so a failing test leaves
+/// none behind.
+struct Namespaces(Vec<String>);
+
+impl Drop for Namespaces {
+    fn drop(&mut self) {
+        for ns in &self.0 {
+            let _ = Command::new("ip").args(["netns", "del", ns]).output();
+        }
+    }
+}
+
+fn ip(args: &[&str]) -> Result<(), String> {
+    let out = Command::new("ip")
+        .args(args)
+        .output()
+        .map_err(|e| format!("ip {}: {e}", args.join(" ")))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "ip {}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
+    }
+}
+
+/// Two namespaces joined by a veth pair, 10.77.0.1 (sim) and 10.77.0.2 (agents).
+fn two_hosts(tag: &str) -> Result<Namespaces, String> {
+    let pid = std::process::id();
+    let (a, b) = (
+        format!("hhma-{tag}-sim-{pid}"),
+        format!("hhma-{tag}-veh-{pid}"),
+    );
+    let mut made = Namespaces(Vec::new());
+    for ns in [&a, &b] {
+        ip(&["netns", "add", ns])?;
+        made.0.push(ns.clone());
+        ip(&["-n", ns, "link", "set", "lo", "up"])?;
+    }
+    // Interface names are at most 15 bytes and global until moved.
+    let (va, vb) = (
+        format!("hs{}", pid % 1_000_000),
+        format!("hv{}", pid % 1_000_000),
+    );
+    ip(&["link", "add", &va, "type", "veth", "peer", "name", &vb])?;
+    let placed =
+        ip(&["link", "set", &va, "netns", &a]).and_then(|_| ip(&["link", "set", &vb, "netns", &b]));
+    if let Err(e) = placed {
+        let _ = ip(&["link", "del", &va]);
+        return Err(e);
+    }
+    for (ns, dev, addr) in [(&a, &va, "10.77.0.1/24"), (&b, &vb, "10.77.0.2/24")] {
+        ip(&["-n", ns, "addr", "add", addr, "dev", dev])?;
+        ip(&["-n", ns, "link", "set", dev, "up"])?;
+    }
+    Ok(made)
+}
+
+/// Several machines: the sim in one network namespace listening on its veth
+/// address, the five agents in another connecting across the veth pair, no
+/// loopback between them. The episode is the in-process one.
+#[test]
+fn an_episode_across_two_network_namespaces() {
+    let hosts = match two_hosts("ns") {
+        Ok(h) => h,
+        Err(why) => {
+            eprintln!("skipped: network namespaces cannot be created here ({why})");
+            return;
+        }
+    };
+    let (sim_ns, veh_ns) = (hosts.0[0].clone(), hosts.0[1].clone());
+    let d = scratch("netns");
+    let cfg = scenario(&d, &[("mission.max_time", 300.0)]);
+    let endpoint = "tcp/10.77.0.1:7447";
+    let e = episode_through(
+        Side {
+            prefix: &["ip", "netns", "exec", &sim_ns],
+            endpoint,
+            extra: &[],
+        },
+        Side {
+            prefix: &["ip", "netns", "exec", &veh_ns],
+            endpoint,
+            extra: &[],
+        },
+        &cfg,
+        "netns",
+    );
+    assert_eq!(total_misses(&e), 0, "{}", e["misses"]);
+    assert_eq!(e["result"], in_process_parallel_seed_7(&cfg, &d));
+    drop(hosts);
 }

@@ -226,7 +226,7 @@ mod tests {
         #[test]
         fn round_trip_every_message(env in envelope()) {
             let bytes = encode(&env);
-            prop_assert_eq!(&bytes[..3], b"HM\x01");
+            prop_assert_eq!(&bytes[..3], b"HM\x02");
             prop_assert_eq!(decode(&bytes), Ok(env));
         }
 

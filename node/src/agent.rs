@@ -227,7 +227,8 @@ impl Agent {
         if alive {
             tracing::info!("{}: the sim is up", self.id);
         } else {
-            tracing::warn!("{}: the sim is gone; waiting for it to come back", self.id);
+            // Also how every run ends: not a warning.
+            tracing::info!("{}: the sim is gone; waiting for it to come back", self.id);
             self.pending.clear();
         }
     }
@@ -416,6 +417,18 @@ impl Agent {
                 .map_err(|e| anyhow::anyhow!("publishing on '{}': {e}", publisher.key_expr()))?;
             sent += 1;
         }
+        // The UAV's summary for the HCC rides in the same batch, before the
+        // actuators that flush it.
+        if let (Some(hcc), Computer::Uav(uav)) = (&self.hcc, &self.computer) {
+            let env = Envelope {
+                tick: t,
+                sender: self.id,
+                body: Body::Link(LinkMsg::Hcc(uav.hcc_summary(t))),
+            };
+            hcc.put(wire::encode(&env))
+                .await
+                .map_err(|e| anyhow::anyhow!("publishing on '{}': {e}", hcc.key_expr()))?;
+        }
         let env = Envelope {
             tick: t,
             sender: self.id,
@@ -429,28 +442,8 @@ impl Agent {
         self.actuators
             .put(wire::encode(&env))
             .await
-            .map_err(|e| anyhow::anyhow!("publishing on '{}': {e}", self.actuators.key_expr()))?;
-        if let (Some(hcc), Computer::Uav(uav)) = (&self.hcc, &self.computer) {
-            let env = Envelope {
-                tick: t,
-                sender: self.id,
-                body: Body::Link(LinkMsg::Hcc(uav.hcc_summary(t))),
-            };
-            hcc.put(wire::encode(&env))
-                .await
-                .map_err(|e| anyhow::anyhow!("publishing on '{}': {e}", hcc.key_expr()))?;
-        }
-        Ok(())
+            .map_err(|e| anyhow::anyhow!("publishing on '{}': {e}", self.actuators.key_expr()))
     }
-}
-
-async fn publisher(session: &zenoh::Session, key: String) -> Result<Publisher<'static>> {
-    session
-        .declare_publisher(key.clone())
-        .congestion_control(CongestionControl::Block)
-        .express(true)
-        .await
-        .map_err(|e| anyhow::anyhow!("declaring a publisher on '{key}': {e}"))
 }
 
 /// Checks `--id` against the binary's role and the scenario.
@@ -551,27 +544,16 @@ async fn run(role: Role, args: AgentArgs, spec: Spec) -> Result<()> {
         inbox::liveliness(&session, &Key::SimAlive.to_keyexpr(&run), txc.clone()).await?,
     ];
     let txc_hcc = txc;
+    // The frames are batched: the express actuators that follow each tick's
+    // frames flush them, one write to the sim per tick instead of one each.
+    // The frames are batched: the express actuators that follow each tick's
+    // frames flush them, one write to the sim per tick instead of one each.
+    let tx_key = |link| Key::LinkTx { link, src: id }.to_keyexpr(&run);
     let tx = [
-        publisher(
-            &session,
-            Key::LinkTx {
-                link: Link::Acoustic,
-                src: id,
-            }
-            .to_keyexpr(&run),
-        )
-        .await?,
-        publisher(
-            &session,
-            Key::LinkTx {
-                link: Link::Rf,
-                src: id,
-            }
-            .to_keyexpr(&run),
-        )
-        .await?,
+        session::publisher(&session, tx_key(Link::Acoustic), false).await?,
+        session::publisher(&session, tx_key(Link::Rf), false).await?,
     ];
-    let actuators = publisher(&session, Key::Actuators(id).to_keyexpr(&run)).await?;
+    let actuators = session::publisher(&session, Key::Actuators(id).to_keyexpr(&run), true).await?;
     let mut subs = subs;
     let hcc = match id {
         VehicleId::Uav => {
@@ -579,7 +561,8 @@ async fn run(role: Role, args: AgentArgs, spec: Spec) -> Result<()> {
                 inbox::subscribe(&session, &Key::HccOverride.to_keyexpr(&run), txc_hcc).await?,
             );
             let key = Key::HccSummary.to_keyexpr(&run);
-            // Best effort: a slow HCC must never hold a lockstep tick.
+            // Best effort (a slow HCC must never hold a lockstep tick) and
+            // batched: it leaves with the UAV's actuators.
             let p = session
                 .declare_publisher(key.clone())
                 .congestion_control(CongestionControl::Drop)
@@ -685,5 +668,5 @@ pub fn main(role: Role) -> std::process::ExitCode {
             )
         }
     };
-    crate::exit_code(crate::sim::runtime().and_then(|rt| rt.block_on(run(role, args, spec))))
+    crate::exit_code(crate::block_on(run(role, args, spec)))
 }

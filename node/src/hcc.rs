@@ -59,7 +59,8 @@ pub struct HccArgs {
     /// Without an override: exit after this many summaries (0: until SIGINT).
     #[arg(long, default_value_t = 0)]
     pub count: u64,
-    /// Seconds to wait for the override to show in a summary before giving up.
+    /// Seconds to wait for the router and for the override to show in a summary
+    /// before giving up.
     #[arg(long, default_value_t = 60.0)]
     pub timeout: f64,
     /// Print at most one summary per this many seconds (the UAV sends one per tick).
@@ -189,9 +190,21 @@ pub async fn run(args: HccArgs) -> Result<()> {
         .map_err(|_| usage(format!("--every {}: expected seconds ≥ 0", args.every)))?;
     let mut stop = signal::stop_on_signals()?;
     let cfg = session::config(&args.zenoh, WhatAmI::Client, None)?;
+    let started = Instant::now();
+    // With an override to deliver, --timeout covers reaching the router too.
+    let give_up = async {
+        match action {
+            Some(_) => tokio::time::sleep(timeout).await,
+            None => std::future::pending().await,
+        }
+    };
     let session = tokio::select! {
         s = session::open(cfg, "hhma hcc") => s?,
         _ = signal::stopped(&mut stop) => return Ok(()),
+        _ = give_up => anyhow::bail!(
+            "no Zenoh router reached within {:.0} s (check --connect and the TLS settings)",
+            timeout.as_secs_f64()
+        ),
     };
     let (tx, mut rx) = mpsc::unbounded_channel();
     let summary_key = Key::HccSummary.to_keyexpr(&run);
@@ -214,7 +227,6 @@ pub async fn run(args: HccArgs) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("matching status of '{override_key}': {e}"))?
         .matching();
     let mut drops = DropLog::new("hhma hcc");
-    let started = Instant::now();
     let mut next_send = started;
     let mut sent = false;
     let mut printed = 0u64;

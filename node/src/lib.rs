@@ -51,6 +51,17 @@ pub fn exit_code(result: anyhow::Result<()>) -> std::process::ExitCode {
     }
 }
 
+/// Runs a node's main future on a fresh multi-threaded tokio runtime (Zenoh 1.x
+/// needs one), then shuts the runtime down without waiting more than a moment
+/// for blocking threads: a session still waiting for its router when a signal
+/// came must not keep the process alive.
+pub fn block_on(main: impl std::future::Future<Output = anyhow::Result<()>>) -> anyhow::Result<()> {
+    let rt = sim::runtime()?;
+    let result = rt.block_on(main);
+    rt.shutdown_timeout(std::time::Duration::from_millis(200));
+    result
+}
+
 /// Logging to stderr, filtered by `RUST_LOG` (default: warnings, and info from
 /// hhma itself). Zenoh logs through `tracing` too.
 pub fn init_logging() {

@@ -87,9 +87,34 @@ pub fn config(args: &ZenohArgs, mode: WhatAmI, listen: Option<&str>) -> Result<C
 }
 
 /// Opens the session, naming the endpoints in the error.
+///
+/// `zenoh::open` resolves synchronously (its future is `ready(wait())`), and a
+/// client waits for its router inside it, forever with this module's settings:
+/// it runs on a blocking thread, so the caller's task stays responsive and a
+/// signal can end the wait. A binary then leaves that thread behind with
+/// [`crate::block_on`], which does not wait for it.
 pub async fn open(cfg: Config, what: &str) -> Result<zenoh::Session> {
-    zenoh::open(cfg)
+    use zenoh::Wait;
+    tokio::task::spawn_blocking(move || zenoh::open(cfg).wait())
         .await
+        .context("the task opening the Zenoh session")?
         .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("opening the Zenoh session of {what}"))
+}
+
+/// A lossless publisher (lockstep must not lose a message to congestion: it
+/// blocks instead). `express` messages go out at once, one per write; the
+/// others join Zenoh's batch for the session and leave with the next express
+/// message on it (or when the batch fills).
+pub async fn publisher(
+    session: &zenoh::Session,
+    key: String,
+    express: bool,
+) -> Result<zenoh::pubsub::Publisher<'static>> {
+    session
+        .declare_publisher(key.clone())
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .express(express)
+        .await
+        .map_err(|e| anyhow::anyhow!("declaring a publisher on '{key}': {e}"))
 }

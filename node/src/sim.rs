@@ -40,7 +40,6 @@ use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
 use zenoh::config::WhatAmI;
 use zenoh::pubsub::Publisher;
-use zenoh::qos::CongestionControl;
 use zenoh::Session;
 
 /// `hhma-sim` flags.
@@ -251,17 +250,6 @@ fn out(line: &SimLine) -> Result<()> {
     Ok(())
 }
 
-async fn publisher(session: &Session, key: String) -> Result<Publisher<'static>> {
-    session
-        .declare_publisher(key.clone())
-        // Lockstep must not lose a message to congestion: block instead.
-        .congestion_control(CongestionControl::Block)
-        // One message per sample, no batching delay: a tick is a round trip.
-        .express(true)
-        .await
-        .map_err(|e| anyhow::anyhow!("declaring a publisher on '{key}': {e}"))
-}
-
 impl Node {
     async fn open(args: &SimArgs, run: Run, ids: &[VehicleId]) -> Result<(Node, Option<String>)> {
         let client = args.zenoh.connect.is_some();
@@ -290,14 +278,18 @@ impl Node {
         for &v in ids {
             sensors.insert(
                 v,
-                publisher(&session, Key::Sensors(v).to_keyexpr(&run)).await?,
+                session::publisher(&session, Key::Sensors(v).to_keyexpr(&run), true).await?,
             );
             for link in [Link::Acoustic, Link::Rf] {
                 let key = Key::LinkRx { link, dst: v }.to_keyexpr(&run);
-                rx.insert((link, v), publisher(&session, key).await?);
+                // Lockstep batches a tick's frames until the sensors flush
+                // them (see `publish_tick`); real time sends each at its
+                // emulated arrival time.
+                let express = args.clock == ClockMode::Realtime;
+                rx.insert((link, v), session::publisher(&session, key, express).await?);
             }
         }
-        let clock = publisher(&session, Key::Clock.to_keyexpr(&run)).await?;
+        let clock = session::publisher(&session, Key::Clock.to_keyexpr(&run), true).await?;
         let alive = Key::SimAlive.to_keyexpr(&run);
         let token = session
             .liveliness()
@@ -534,6 +526,11 @@ impl Node {
 
     /// Publishes the tick's deliveries, sensors and clock. In lockstep
     /// (`counted`), each vehicle's sensors say how many frames it was sent.
+    ///
+    /// In lockstep the `rx` publishers batch and each vehicle's express sensors
+    /// message flushes its frames: they reach its session in one write instead
+    /// of one each (Zenoh batches per session and priority, and an express
+    /// message sends the batch it joins at once).
     #[allow(clippy::too_many_arguments)]
     async fn publish_tick(
         &self,
@@ -964,7 +961,7 @@ pub fn main() -> std::process::ExitCode {
     use clap::Parser;
     crate::init_logging();
     let args = SimArgs::parse();
-    crate::exit_code(runtime().and_then(|rt| rt.block_on(run(args))))
+    crate::exit_code(crate::block_on(run(args)))
 }
 
 /// The tokio runtime every node runs on (Zenoh 1.x needs the multi-threaded one).
