@@ -222,6 +222,21 @@ impl Ocean {
     /// Submits one encoded frame from `src` to `dst` at the current time. Returns
     /// false (and submits nothing) when no link joins the two vehicles.
     pub fn submit(&mut self, src: VehicleId, dst: VehicleId, payload: Vec<u8>) -> bool {
+        let now = self.world.time();
+        self.submit_at(src, dst, payload, now)
+    }
+
+    /// [`Ocean::submit`] for a frame sent at `send_time` (s), not before the
+    /// current tick: a real-time node stamps a frame with the moment it arrived,
+    /// so its emulated delay runs from when the vehicle actually sent it. The
+    /// range gate still uses the positions of the current tick.
+    pub fn submit_at(
+        &mut self,
+        src: VehicleId,
+        dst: VehicleId,
+        payload: Vec<u8>,
+        send_time: f64,
+    ) -> bool {
         let Some(link) = link_between(src, dst) else {
             return false;
         };
@@ -229,7 +244,7 @@ impl Ocean {
             link,
             src,
             dst,
-            send_time: self.world.time(),
+            send_time: send_time.max(self.world.time()),
             src_pos: self.world.position(src),
             dst_pos: self.world.position(dst),
             payload,

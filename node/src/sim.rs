@@ -212,6 +212,41 @@ struct Node {
     sensors: BTreeMap<VehicleId, Publisher<'static>>,
     rx: BTreeMap<(Link, VehicleId), Publisher<'static>>,
     clock: Publisher<'static>,
+    /// Real time: deadlines sleep on a blocking thread ([`Sleeper`]).
+    precise: bool,
+    /// The sleeper for the current deadline, reused by every wait on it.
+    sleeper: Option<Sleeper>,
+}
+
+/// A wake-up at one instant, slept on a blocking thread: tokio's timer wheel
+/// has a 1 ms resolution (a sleep ends up to 1 ms late), which alone would use
+/// up half the real-time clock's 2 ms budget; `std::thread::sleep` ends within
+/// tens of microseconds. Only for real time: lockstep's long tick timeouts
+/// would each hold a thread.
+struct Sleeper {
+    until: Instant,
+    done: tokio::sync::oneshot::Receiver<()>,
+}
+
+impl Sleeper {
+    fn new(until: Instant) -> Self {
+        let (tx, done) = tokio::sync::oneshot::channel();
+        if until <= Instant::now() {
+            // Already due (a frame whose delay is shorter than the time it took
+            // to reach the sim): no thread round trip.
+            let _ = tx.send(());
+        } else {
+            tokio::task::spawn_blocking(move || {
+                let now = Instant::now();
+                if until > now {
+                    std::thread::sleep(until - now);
+                }
+                // Nobody waits any more when the deadline moved: fine.
+                let _ = tx.send(());
+            });
+        }
+        Sleeper { until, done }
+    }
 }
 
 /// A well-formed message from a vehicle.
@@ -316,18 +351,29 @@ impl Node {
             sensors,
             rx,
             clock,
+            precise: args.clock == ClockMode::Realtime,
+            sleeper: None,
         };
         Ok((node, listen))
     }
 
     async fn wait(&mut self, deadline: Option<Instant>) -> Wake {
+        if let (true, Some(d)) = (self.precise, deadline) {
+            if self.sleeper.as_ref().is_none_or(|s| s.until != d) {
+                self.sleeper = Some(Sleeper::new(d));
+            }
+        }
+        let sleeper = self.sleeper.as_mut().filter(|_| self.precise);
         let sleep = async {
-            match deadline {
-                Some(d) => tokio::time::sleep_until(d.into()).await,
-                None => std::future::pending().await,
+            match (deadline, sleeper) {
+                (Some(_), Some(s)) => {
+                    let _ = (&mut s.done).await;
+                }
+                (Some(d), None) => tokio::time::sleep_until(d.into()).await,
+                (None, _) => std::future::pending().await,
             }
         };
-        tokio::select! {
+        let wake = tokio::select! {
             biased;
             _ = signal::stopped(&mut self.stop) => Wake::Stop,
             // Before the inbox: a flood of messages cannot hold a tick open.
@@ -337,7 +383,12 @@ impl Node {
                 // All subscriptions gone: only happens while shutting down.
                 None => Wake::Stop,
             },
+        };
+        if matches!(wake, Wake::Deadline) {
+            // Its one wake-up is spent.
+            self.sleeper = None;
         }
+        wake
     }
 
     async fn put(
@@ -928,7 +979,9 @@ async fn realtime_episode(
                             }
                         }
                         Input::Frame { tag, payload, .. } => {
-                            ep.ocean.submit(v, tag.dst, payload);
+                            // Sent now, in simulated time, as far as the link can tell.
+                            let sent = (started.elapsed().as_secs_f64() * speed).min(end);
+                            ep.ocean.submit_at(v, tag.dst, payload, sent);
                         }
                     }
                 }
