@@ -447,6 +447,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// Lockstep throughput (over Zenoh beside in-process), then real-time pacing
 /// (tick jitter, emulated-frame-delay error), medians over the episodes.
 fn cmd_bench(a: BenchArgs) -> Result<()> {
+    use hhma_node::sim::ClockMode;
     let planner: PlannerKind = a.planner.parse().map_err(usage)?;
     let (_, policies) = resolve_policies(&a.policies, &[planner])?.remove(0);
     let scenario = |cfg: &Path, max_time: f64| {
@@ -454,31 +455,36 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
             .and_then(|sc| sc.with_number("mission.max_time", max_time, Path::new("--max-time")))
             .map_err(usage)
     };
-    let over_zenoh = |plan: &run::RunPlan, cfg: &Path| -> Result<run::RunSummary> {
-        run::check(plan, false)?;
-        let z = run::zenoh(plan)?;
+    let plan = |sc: &Scenario, clock, episodes, speed| -> Result<_> {
+        // A closure cannot return a borrow of its argument: build and run here.
+        let plan = run::RunPlan {
+            scenario: sc,
+            planner,
+            policies: &policies,
+            seed: a.seed,
+            episodes,
+            clock,
+            speed,
+            tick_timeout: 10.0,
+            out: &a.out,
+        };
+        run::check(&plan, false)?;
+        let z = run::zenoh(&plan)?;
         if !z.died.is_empty() {
-            anyhow::bail!("{}: {}", cfg.display(), z.died.join("; "));
+            anyhow::bail!("{}", z.died.join("; "));
         }
-        Ok(z)
+        let i = (clock == ClockMode::Lockstep)
+            .then(|| run::in_process(&plan))
+            .transpose()?;
+        Ok((z, i))
     };
     println!("| scenario | vehicles | ticks/episode | lockstep over Zenoh (median ticks/s) | in-process (median ticks/s) |");
     println!("|---|---|---|---|---|");
     for cfg in &a.configs {
         let sc = scenario(cfg, a.max_time)?;
-        let plan = run::RunPlan {
-            scenario: &sc,
-            planner,
-            policies: &policies,
-            seed: a.seed,
-            episodes: a.episodes,
-            clock: hhma_node::sim::ClockMode::Lockstep,
-            speed: 1.0,
-            tick_timeout: 10.0,
-            out: &a.out,
-        };
-        let z = over_zenoh(&plan, cfg)?;
-        let i = run::in_process(&plan)?;
+        let (z, i) = plan(&sc, ClockMode::Lockstep, a.episodes, 1.0)
+            .with_context(|| cfg.display().to_string())?;
+        let i = i.expect("lockstep runs in process too");
         let ticks = median(z.episodes.iter().map(|e| e.result.ticks as f64).collect());
         println!(
             "| {} | {} | {ticks:.0} | {:.0} | {:.0} |",
@@ -496,18 +502,8 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
     println!("|---|---|---|---|---|---|---|");
     for cfg in &a.configs {
         let sc = scenario(cfg, a.realtime_time)?;
-        let plan = run::RunPlan {
-            scenario: &sc,
-            planner,
-            policies: &policies,
-            seed: a.seed,
-            episodes: a.realtime_episodes,
-            clock: hhma_node::sim::ClockMode::Realtime,
-            speed: a.speed,
-            tick_timeout: 10.0,
-            out: &a.out,
-        };
-        let z = over_zenoh(&plan, cfg)?;
+        let (z, _) = plan(&sc, ClockMode::Realtime, a.realtime_episodes, a.speed)
+            .with_context(|| cfg.display().to_string())?;
         let rt: Vec<_> = z
             .episodes
             .iter()

@@ -234,6 +234,20 @@ impl Node {
         serde_json::from_str(&line).unwrap_or_else(|e| panic!("{e}: {line}"))
     }
 
+    /// The sim's next status line (it must not end its episode first).
+    fn next_status(&self) -> Value {
+        let v = self.next_json(Duration::from_secs(120));
+        match v.get("status") {
+            Some(s) => s.clone(),
+            None => panic!("episode ended before the test acted: {v}"),
+        }
+    }
+
+    /// Reads the sim's status lines until one is at tick `t` or later.
+    fn wait_tick(&self, t: u64) {
+        while self.next_status()["tick"].as_u64().unwrap() < t {}
+    }
+
     /// SIGTERM, then the exit status and the last stdout line.
     fn stop(mut self) -> (std::process::ExitStatus, Option<Value>) {
         unsafe {
@@ -485,18 +499,11 @@ fn a_killed_uuv_is_counted_missing_and_a_restarted_one_rejoins() {
         .iter()
         .map(|(id, bin)| Some(agent(id, bin, &cfg, run, &ep)))
         .collect();
-    let status = |sim: &Node| {
-        let v = sim.next_json(Duration::from_secs(120));
-        match v.get("status") {
-            Some(s) => s.clone(),
-            None => panic!("episode ended before the test acted: {v}"),
-        }
-    };
-    while status(&sim)["tick"].as_u64().unwrap() < 100 {}
+    sim.wait_tick(100);
     let mut victim = agents[3].take().unwrap();
     victim.child.kill().unwrap();
     victim.child.wait().unwrap();
-    while status(&sim)["misses"].as_u64().unwrap() == 0 {}
+    while sim.next_status()["misses"].as_u64().unwrap() == 0 {}
     agents[3] = Some(agent(VEHICLES[3].0, VEHICLES[3].1, &cfg, run, &ep));
     let e = episode(&sim, Duration::from_secs(600));
     assert_eq!(e["result"]["ticks"], 3000);
@@ -582,15 +589,7 @@ fn the_agents_wait_for_a_restarted_sim_and_complete_its_episode() {
         .iter()
         .map(|(id, bin)| agent(id, bin, &cfg, run, &ep))
         .collect();
-    loop {
-        let v = first.next_json(Duration::from_secs(120));
-        let s = v
-            .get("status")
-            .unwrap_or_else(|| panic!("episode ended first: {v}"));
-        if s["tick"].as_u64().unwrap() >= 50 {
-            break;
-        }
-    }
+    first.wait_tick(50);
     first.child.kill().unwrap();
     first.child.wait().unwrap();
     for (a, (id, _)) in agents.iter_mut().zip(VEHICLES) {
@@ -676,16 +675,7 @@ fn an_hcc_override_changes_the_mtps_until_it_is_cleared() {
         .iter()
         .map(|(id, bin)| agent(id, bin, &cfg, run, &ep))
         .collect();
-    let wait_tick = |t: u64| loop {
-        let v = sim.next_json(Duration::from_secs(120));
-        let s = v
-            .get("status")
-            .unwrap_or_else(|| panic!("episode ended first: {v}"));
-        if s["tick"].as_u64().unwrap() >= t {
-            break;
-        }
-    };
-    wait_tick(100);
+    sim.wait_tick(100);
     let shown = hcc(&ep, run, &["--count", "2", "--every", "0"]);
     let f0 = &shown["formations"][0];
     assert_eq!(f0["uuvs"].as_array().unwrap().len(), 3, "{shown}");
@@ -695,7 +685,7 @@ fn an_hcc_override_changes_the_mtps_until_it_is_cleared() {
     let set = hcc(&ep, run, &["--mtp", "f0/uuv1", "20,20,-30"]);
     assert_eq!(set["formations"][0]["overridden"], true, "{set}");
     let t1 = set["tick"].as_u64().unwrap();
-    wait_tick(t1 + 500);
+    sim.wait_tick(t1 + 500);
     let cleared = hcc(&ep, run, &["--clear", "f0"]);
     assert_eq!(cleared["formations"][0]["overridden"], false, "{cleared}");
     let t2 = cleared["tick"].as_u64().unwrap();
