@@ -12,7 +12,8 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use hhma_agents::mission::{run_episode, EpisodeResult, EpisodeSpec};
 use hhma_agents::planner::PlannerKind;
-use hhma_agents::policy::{Backend, PolicyFiles, MODELS_DIR};
+use hhma_agents::policy::PolicyFiles;
+use hhma_node::policies::PolicyArgs;
 use hhma_sim::config::{Motion, Scenario};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -42,6 +43,9 @@ enum Cmd {
     /// Measure lockstep ticks per second over Zenoh (median per scenario) beside
     /// the in-process loop.
     Bench(BenchArgs),
+    /// The human command centre: print the formation summaries the UAV relays
+    /// and send an operator override (--override/--estimate, --mtp, --clear).
+    Hcc(hhma_node::hcc::HccArgs),
     /// Check ONNX policy files against their contract and run them on both backends.
     Inspect(InspectArgs),
     /// Train policies offline: `moving` (PPO) or `search` (MPRL: estimating + planning).
@@ -75,45 +79,14 @@ struct ScenarioArgs {
     motion: Option<MotionArg>,
 }
 
-/// The policy files (design.md: policies are files with a contract).
-#[derive(Args)]
-struct PolicyArgs {
-    /// π^M for every UUV. Default: models/moving.onnx for the `rl` and
-    /// `homing` planners; the sweeps drive with the geometric controller unless this is given.
-    #[arg(long)]
-    moving_policy: Option<PathBuf>,
-    /// π^E of the `rl` planner.
-    #[arg(long, default_value = "models/estimating.onnx")]
-    estimating_policy: PathBuf,
-    /// π^P of the `rl` planner.
-    #[arg(long, default_value = "models/planning.onnx")]
-    planning_policy: PathBuf,
-    /// Inference engine: auto (ONNX Runtime, else tract), onnxruntime or tract.
-    #[arg(long, default_value = "auto")]
-    backend: Backend,
-}
-
-impl PolicyArgs {
-    /// The files `planner` runs with.
-    fn for_planner(&self, planner: PlannerKind) -> PolicyFiles {
-        let shipped_moving = || Path::new(MODELS_DIR).join("moving.onnx");
-        PolicyFiles {
-            moving: self
-                .moving_policy
-                .clone()
-                .or_else(|| planner.drives_with_moving_policy().then(shipped_moving)),
-            estimating: self.estimating_policy.clone(),
-            planning: self.planning_policy.clone(),
-            backend: self.backend,
-        }
-    }
-
-    /// Each planner with its files, every file checked once up front.
-    fn resolve(&self, planners: &[PlannerKind]) -> Result<Vec<(PlannerKind, PolicyFiles)>> {
-        let out: Vec<_> = planners.iter().map(|&p| (p, self.for_planner(p))).collect();
-        eval::check_policies(&out).map_err(usage)?;
-        Ok(out)
-    }
+/// Each planner with its files, every file checked once up front.
+fn resolve_policies(
+    a: &PolicyArgs,
+    planners: &[PlannerKind],
+) -> Result<Vec<(PlannerKind, PolicyFiles)>> {
+    let out: Vec<_> = planners.iter().map(|&p| (p, a.for_planner(p))).collect();
+    eval::check_policies(&out).map_err(usage)?;
+    Ok(out)
 }
 
 #[derive(Args)]
@@ -162,6 +135,8 @@ struct EpisodeArgs {
 struct RunArgs {
     #[command(flatten)]
     scenario: ScenarioArgs,
+    #[command(flatten)]
+    policies: PolicyArgs,
     #[arg(long, default_value = "oracle")]
     planner: String,
     /// First episode seed (episode i uses seed + i); default: the scenario's seed.
@@ -193,6 +168,8 @@ struct RunArgs {
 
 #[derive(Args)]
 struct BenchArgs {
+    #[command(flatten)]
+    policies: PolicyArgs,
     /// Scenario files (comma-separated).
     #[arg(
         long,
@@ -210,6 +187,15 @@ struct BenchArgs {
     max_time: f64,
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Real-time runs: simulated seconds per wall second.
+    #[arg(long, default_value_t = 20.0)]
+    speed: f64,
+    /// Real-time runs: episode length in simulated seconds.
+    #[arg(long, default_value_t = 100.0)]
+    realtime_time: f64,
+    /// Real-time episodes per scenario (0: skip the real-time table).
+    #[arg(long, default_value_t = 1)]
+    realtime_episodes: u64,
     /// Scratch directory for the processes' scenario files.
     #[arg(long, default_value = "out/bench")]
     out: PathBuf,
@@ -238,21 +224,9 @@ struct SweepArgs {
     out: PathBuf,
 }
 
-/// Bad usage or configuration: exit code 2 with one line.
-#[derive(Debug)]
-struct UsageError(String);
-
-impl std::fmt::Display for UsageError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for UsageError {}
-
-pub(crate) fn usage(e: impl std::fmt::Display) -> anyhow::Error {
-    UsageError(e.to_string()).into()
-}
+// Bad usage or configuration: exit code 2 with one line. One type for the CLI
+// and the node library, so `hhma hcc`'s usage errors map to 2 as well.
+pub(crate) use hhma_node::{usage, UsageError};
 
 fn load_scenario(a: &ScenarioArgs) -> Result<Scenario> {
     let mut sc = Scenario::from_file(&a.config).map_err(usage)?;
@@ -288,7 +262,7 @@ fn motion_name(sc: &Scenario) -> &'static str {
 
 fn cmd_eval(a: EvalArgs) -> Result<()> {
     let sc = load_scenario(&a.scenario)?;
-    let planners = a.policies.resolve(&parse_planners(&a.planner)?)?;
+    let planners = resolve_policies(&a.policies, &parse_planners(&a.planner)?)?;
     if a.episodes == 0 {
         return Err(usage("--episodes must be at least 1"));
     }
@@ -378,7 +352,7 @@ fn print_episode(sc: &Scenario, ep: &EpisodeResult) {
 fn cmd_episode(a: EpisodeArgs) -> Result<()> {
     let sc = load_scenario(&a.scenario)?;
     let planner: PlannerKind = a.planner.parse().map_err(usage)?;
-    let (_, policies) = a.policies.resolve(&[planner])?.remove(0);
+    let (_, policies) = resolve_policies(&a.policies, &[planner])?.remove(0);
     let seed = a.seed.unwrap_or(sc.seed);
     let ep = run_episode(&EpisodeSpec {
         scenario: &sc,
@@ -402,9 +376,11 @@ fn cmd_episode(a: EpisodeArgs) -> Result<()> {
 fn cmd_run(a: RunArgs) -> Result<()> {
     let sc = load_scenario(&a.scenario)?;
     let planner: PlannerKind = a.planner.parse().map_err(usage)?;
+    let (_, policies) = resolve_policies(&a.policies, &[planner])?.remove(0);
     let plan = run::RunPlan {
         scenario: &sc,
         planner,
+        policies: &policies,
         seed: a.seed.unwrap_or(sc.seed),
         episodes: a.episodes,
         clock: a.clock,
@@ -414,7 +390,7 @@ fn cmd_run(a: RunArgs) -> Result<()> {
     };
     run::check(&plan, a.in_process)?;
     let summary = if a.in_process {
-        run::in_process(&plan)
+        run::in_process(&plan)?
     } else {
         run::zenoh(&plan)?
     };
@@ -468,30 +444,47 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
+/// Lockstep throughput (over Zenoh beside in-process), then real-time pacing
+/// (tick jitter, emulated-frame-delay error), medians over the episodes.
 fn cmd_bench(a: BenchArgs) -> Result<()> {
+    use hhma_node::sim::ClockMode;
     let planner: PlannerKind = a.planner.parse().map_err(usage)?;
-    println!("| scenario | vehicles | ticks/episode | lockstep over Zenoh (median ticks/s) | in-process (median ticks/s) |");
-    println!("|---|---|---|---|---|");
-    for cfg in &a.configs {
-        let sc = Scenario::from_file(cfg)
-            .and_then(|sc| sc.with_number("mission.max_time", a.max_time, Path::new("--max-time")))
-            .map_err(usage)?;
+    let (_, policies) = resolve_policies(&a.policies, &[planner])?.remove(0);
+    let scenario = |cfg: &Path, max_time: f64| {
+        Scenario::from_file(cfg)
+            .and_then(|sc| sc.with_number("mission.max_time", max_time, Path::new("--max-time")))
+            .map_err(usage)
+    };
+    let plan = |sc: &Scenario, clock, episodes, speed| -> Result<_> {
+        // A closure cannot return a borrow of its argument: build and run here.
         let plan = run::RunPlan {
-            scenario: &sc,
+            scenario: sc,
             planner,
+            policies: &policies,
             seed: a.seed,
-            episodes: a.episodes,
-            clock: hhma_node::sim::ClockMode::Lockstep,
-            speed: 1.0,
+            episodes,
+            clock,
+            speed,
             tick_timeout: 10.0,
             out: &a.out,
         };
         run::check(&plan, false)?;
         let z = run::zenoh(&plan)?;
         if !z.died.is_empty() {
-            anyhow::bail!("{}: {}", cfg.display(), z.died.join("; "));
+            anyhow::bail!("{}", z.died.join("; "));
         }
-        let i = run::in_process(&plan);
+        let i = (clock == ClockMode::Lockstep)
+            .then(|| run::in_process(&plan))
+            .transpose()?;
+        Ok((z, i))
+    };
+    println!("| scenario | vehicles | ticks/episode | lockstep over Zenoh (median ticks/s) | in-process (median ticks/s) |");
+    println!("|---|---|---|---|---|");
+    for cfg in &a.configs {
+        let sc = scenario(cfg, a.max_time)?;
+        let (z, i) = plan(&sc, ClockMode::Lockstep, a.episodes, 1.0)
+            .with_context(|| cfg.display().to_string())?;
+        let i = i.expect("lockstep runs in process too");
         let ticks = median(z.episodes.iter().map(|e| e.result.ticks as f64).collect());
         println!(
             "| {} | {} | {ticks:.0} | {:.0} | {:.0} |",
@@ -501,12 +494,41 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
             median(i.episodes.iter().map(|e| e.ticks_per_s).collect()),
         );
     }
+    if a.realtime_episodes == 0 {
+        return Ok(());
+    }
+    println!();
+    println!("| scenario | speed | ticks | tick jitter p50 (ms) | tick jitter p99 (ms) | frame delay error p99 (ms) | frames |");
+    println!("|---|---|---|---|---|---|---|");
+    for cfg in &a.configs {
+        let sc = scenario(cfg, a.realtime_time)?;
+        let (z, _) = plan(&sc, ClockMode::Realtime, a.realtime_episodes, a.speed)
+            .with_context(|| cfg.display().to_string())?;
+        let rt: Vec<_> = z
+            .episodes
+            .iter()
+            .filter_map(|e| e.realtime.as_ref())
+            .collect();
+        let m = |f: fn(&hhma_node::sim::RealtimeStats) -> f64| {
+            median(rt.iter().map(|r| f(r)).collect())
+        };
+        println!(
+            "| {} | {}× | {:.0} | {:.2} | {:.2} | {:.2} | {:.0} |",
+            cfg.display(),
+            a.speed,
+            median(z.episodes.iter().map(|e| e.result.ticks as f64).collect()),
+            m(|r| r.tick_jitter_ms_p50),
+            m(|r| r.tick_jitter_ms_p99),
+            m(|r| r.frame_delay_error_ms_p99),
+            m(|r| r.frames as f64),
+        );
+    }
     Ok(())
 }
 
 fn cmd_sweep(a: SweepArgs) -> Result<()> {
     let sc = load_scenario(&a.scenario)?;
-    let planners = a.policies.resolve(&parse_planners(&a.planner)?)?;
+    let planners = resolve_policies(&a.policies, &parse_planners(&a.planner)?)?;
     let seed = a.seed.unwrap_or(sc.seed);
     let cells = sweep::run(
         &sc,
@@ -553,6 +575,7 @@ fn main() -> ExitCode {
         Cmd::Run(a) => cmd_run(a),
         Cmd::Bench(a) => cmd_bench(a),
         Cmd::Inspect(a) => cmd_inspect(a),
+        Cmd::Hcc(a) => hhma_node::block_on(hhma_node::hcc::run(a)),
         Cmd::Train(a) => train::run(a),
     };
     match result {

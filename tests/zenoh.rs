@@ -88,14 +88,92 @@ fn lockstep_over_zenoh_equals_in_process_oracle_20_seeds() {
     compare("oracle", 200, 20, "600");
 }
 
+/// The `rl` planner over Zenoh: π^M in every `hhma-uuv`, π^E + π^P in the
+/// `hhma-usv`, all from the shipped files, and the policy fallbacks reported by
+/// the agents in their actuators — the same summary and digest as in process.
+#[test]
+fn lockstep_over_zenoh_equals_in_process_rl_20_seeds() {
+    compare("rl", 300, 20, "300");
+}
+
+/// A policy file in the wrong slot or missing: the agent refuses to start with
+/// one line and exit code 2, and so does `hhma run` before it starts anything.
+#[test]
+fn bad_policy_files_are_refused_at_startup() {
+    let d = scratch("bad-policy");
+    let cfg = scenario(&d, &[]);
+    let missing = d.join("missing.onnx");
+    let cases: [(&str, Vec<&str>); 3] = [
+        (
+            env!("CARGO_BIN_EXE_hhma-usv"),
+            vec![
+                "--id",
+                "f0/usv",
+                "--planner",
+                "rl",
+                "--estimating-policy",
+                "models/planning.onnx",
+            ],
+        ),
+        (
+            env!("CARGO_BIN_EXE_hhma-uuv"),
+            vec![
+                "--id",
+                "f0/uuv1",
+                "--moving-policy",
+                missing.to_str().unwrap(),
+            ],
+        ),
+        (
+            env!("CARGO_BIN_EXE_hhma"),
+            vec![
+                "run",
+                "--planner",
+                "rl",
+                "--planning-policy",
+                "models/moving.onnx",
+            ],
+        ),
+    ];
+    for (bin, args) in cases {
+        let mut cmd = Command::new(bin);
+        cmd.args(&args).current_dir(env!("CARGO_MANIFEST_DIR"));
+        if !bin.ends_with("/hhma") {
+            // Never reaches a router: the check comes before the session.
+            cmd.args(["--config", &cfg, "--connect", &free_endpoint()]);
+        }
+        let out = cmd.output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{bin} {args:?}: {err}");
+        let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
+        assert_eq!(lines.len(), 1, "{err}");
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(
+            lines[0].contains(".onnx"),
+            "the error names the file: {}",
+            lines[0]
+        );
+    }
+}
+
 /// A scenario file of paper.toml with overrides.
 fn scenario(dir: &Path, overrides: &[(&str, f64)]) -> String {
+    scenario_with(dir, overrides, |_| {})
+}
+
+/// A scenario file of paper.toml with numeric overrides and any other `edit`.
+fn scenario_with(
+    dir: &Path,
+    overrides: &[(&str, f64)],
+    edit: impl FnOnce(&mut Scenario),
+) -> String {
     let mut sc =
         Scenario::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/paper.toml"))
             .unwrap();
     for (k, v) in overrides {
         sc = sc.with_number(k, *v, Path::new("test")).unwrap();
     }
+    edit(&mut sc);
     let p = dir.join("scenario.toml");
     std::fs::write(&p, toml::to_string(&sc).unwrap()).unwrap();
     p.to_string_lossy().into_owned()
@@ -136,6 +214,16 @@ fn spawn(bin: &str, args: &[&str]) -> Node {
     Node { child, lines }
 }
 
+/// A node never outlives its test, even one that fails half-way.
+impl Drop for Node {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
 impl Node {
     /// The next stdout line as JSON, within `timeout`.
     fn next_json(&self, timeout: Duration) -> Value {
@@ -144,6 +232,20 @@ impl Node {
             .recv_timeout(timeout)
             .expect("a line before the timeout");
         serde_json::from_str(&line).unwrap_or_else(|e| panic!("{e}: {line}"))
+    }
+
+    /// The sim's next status line (it must not end its episode first).
+    fn next_status(&self) -> Value {
+        let v = self.next_json(Duration::from_secs(120));
+        match v.get("status") {
+            Some(s) => s.clone(),
+            None => panic!("episode ended before the test acted: {v}"),
+        }
+    }
+
+    /// Reads the sim's status lines until one is at tick `t` or later.
+    fn wait_tick(&self, t: u64) {
+        while self.next_status()["tick"].as_u64().unwrap() < t {}
     }
 
     /// SIGTERM, then the exit status and the last stdout line.
@@ -180,43 +282,69 @@ const VEHICLES: [(&str, &str); 5] = [
 ];
 
 fn agent(id: &str, bin: &str, cfg: &str, run: &str, ep: &str) -> Node {
-    spawn(
-        bin,
-        &[
-            "--id",
-            id,
-            "--config",
-            cfg,
-            "--run",
-            run,
-            "--connect",
-            ep,
-            "--planner",
-            "parallel",
-        ][..if id == "f0/usv" { 10 } else { 8 }],
-    )
+    agent_with(&[], id, bin, cfg, run, ep, &[])
+}
+
+/// An agent started behind `prefix` (e.g. `ip netns exec NS`), with `extra` flags.
+fn agent_with(
+    prefix: &[&str],
+    id: &str,
+    bin: &str,
+    cfg: &str,
+    run: &str,
+    ep: &str,
+    extra: &[&str],
+) -> Node {
+    let args = [
+        "--id",
+        id,
+        "--config",
+        cfg,
+        "--run",
+        run,
+        "--connect",
+        ep,
+        "--planner",
+        "parallel",
+    ];
+    let args = &args[..if id == "f0/usv" { 10 } else { 8 }];
+    let all: Vec<&str> = prefix
+        .iter()
+        .chain(std::iter::once(&bin))
+        .chain(args)
+        .chain(extra)
+        .copied()
+        .collect();
+    spawn(all[0], &all[1..])
 }
 
 fn sim(cfg: &str, run: &str, ep: &str, extra: &[&str]) -> Node {
-    let node = spawn(
-        env!("CARGO_BIN_EXE_hhma-sim"),
-        &[
-            &[
-                "--config",
-                cfg,
-                "--run",
-                run,
-                "--listen",
-                ep,
-                "--planner",
-                "parallel",
-                "--seed",
-                "7",
-            ][..],
-            extra,
-        ]
-        .concat(),
-    );
+    sim_with(&[], cfg, run, ep, extra)
+}
+
+/// The sim started behind `prefix` (e.g. `ip netns exec NS`), once it is ready.
+fn sim_with(prefix: &[&str], cfg: &str, run: &str, ep: &str, extra: &[&str]) -> Node {
+    let bin = env!("CARGO_BIN_EXE_hhma-sim");
+    let args = [
+        "--config",
+        cfg,
+        "--run",
+        run,
+        "--listen",
+        ep,
+        "--planner",
+        "parallel",
+        "--seed",
+        "7",
+    ];
+    let all: Vec<&str> = prefix
+        .iter()
+        .chain(std::iter::once(&bin))
+        .chain(&args)
+        .chain(extra)
+        .copied()
+        .collect();
+    let node = spawn(all[0], &all[1..]);
     let ready = node.next_json(Duration::from_secs(60));
     assert!(ready.get("ready").is_some(), "{ready}");
     node
@@ -270,20 +398,27 @@ fn junk_on_every_key_is_counted_and_changes_nothing() {
     let (status, _) = sim.stop();
     assert!(status.success(), "{status}");
     // And the episode is the in-process one: junk never reached the computers.
+    assert_eq!(e["result"], in_process_parallel_seed_7(&cfg, &d));
+}
+
+/// The in-process result of the episode the helpers' sim runs on `cfg`
+/// (planner parallel, seed 7): what a lockstep episode over Zenoh must equal.
+fn in_process_parallel_seed_7(cfg: &str, dir: &Path) -> Value {
+    let out = dir.join("in-process");
     let i = last_json(&hhma(&[
         "run",
         "--in-process",
         "--config",
-        &cfg,
+        cfg,
         "--planner",
         "parallel",
         "--seed",
         "7",
         "--json",
         "--out",
-        d.join("in-process").to_str().unwrap(),
+        out.to_str().unwrap(),
     ]));
-    assert_eq!(e["result"], i["episodes"][0]["result"]);
+    i["episodes"][0]["result"].clone()
 }
 
 /// Publishes junk on every key the nodes subscribe to until `stop`: random bytes,
@@ -364,18 +499,11 @@ fn a_killed_uuv_is_counted_missing_and_a_restarted_one_rejoins() {
         .iter()
         .map(|(id, bin)| Some(agent(id, bin, &cfg, run, &ep)))
         .collect();
-    let status = |sim: &Node| {
-        let v = sim.next_json(Duration::from_secs(120));
-        match v.get("status") {
-            Some(s) => s.clone(),
-            None => panic!("episode ended before the test acted: {v}"),
-        }
-    };
-    while status(&sim)["tick"].as_u64().unwrap() < 100 {}
+    sim.wait_tick(100);
     let mut victim = agents[3].take().unwrap();
     victim.child.kill().unwrap();
     victim.child.wait().unwrap();
-    while status(&sim)["misses"].as_u64().unwrap() == 0 {}
+    while sim.next_status()["misses"].as_u64().unwrap() == 0 {}
     agents[3] = Some(agent(VEHICLES[3].0, VEHICLES[3].1, &cfg, run, &ep));
     let e = episode(&sim, Duration::from_secs(600));
     assert_eq!(e["result"]["ticks"], 3000);
@@ -434,4 +562,392 @@ fn realtime_in_process_is_a_usage_error() {
     let out = hhma(&["run", "--in-process", "--clock", "realtime"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--in-process"));
+}
+
+/// The sum of an episode line's per-vehicle misses.
+fn total_misses(e: &Value) -> u64 {
+    e["misses"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|v| v.as_u64().unwrap())
+        .sum()
+}
+
+/// The sim dies (SIGKILL) mid-episode: the agents do not exit, their sessions
+/// reconnect to the sim started again on the same endpoint, they take its
+/// episode (a new sim instance means fresh computers) and complete it — the very
+/// episode the in-process loop runs, since the new sim waits for every
+/// vehicle's liveliness token before its first tick.
+#[test]
+fn the_agents_wait_for_a_restarted_sim_and_complete_its_episode() {
+    let d = scratch("restart");
+    let cfg = scenario(&d, &[("mission.max_time", 1500.0)]);
+    let (run, ep) = ("restart", free_endpoint());
+    let mut first = sim(&cfg, run, &ep, &["--status-every", "0.05"]);
+    let mut agents: Vec<Node> = VEHICLES
+        .iter()
+        .map(|(id, bin)| agent(id, bin, &cfg, run, &ep))
+        .collect();
+    first.wait_tick(50);
+    first.child.kill().unwrap();
+    first.child.wait().unwrap();
+    for (a, (id, _)) in agents.iter_mut().zip(VEHICLES) {
+        assert!(
+            a.child.try_wait().unwrap().is_none(),
+            "{id} exited with the sim"
+        );
+    }
+    let second = sim(&cfg, run, &ep, &["--status-every", "0"]);
+    let e = episode(&second, Duration::from_secs(600));
+    assert_eq!(total_misses(&e), 0, "{}", e["misses"]);
+    let (status, _) = second.stop();
+    assert!(status.success(), "{status}");
+    for (node, (id, _)) in agents.into_iter().zip(VEHICLES) {
+        let (status, report) = node.stop();
+        assert!(status.success(), "{id}: {status}");
+        let ticks = report.unwrap()["ticks"].as_u64().unwrap();
+        let second_episode = e["result"]["ticks"].as_u64().unwrap();
+        assert!(
+            ticks > second_episode + 40,
+            "{id} stepped {ticks}: both sims' ticks"
+        );
+    }
+    assert_eq!(e["result"], in_process_parallel_seed_7(&cfg, &d));
+}
+
+/// Runs `hhma hcc` against the run; its last stdout line (a summary) as JSON.
+fn hcc(ep: &str, run: &str, args: &[&str]) -> Value {
+    let base = [
+        "hcc",
+        "--connect",
+        ep,
+        "--run",
+        run,
+        "--json",
+        "--timeout",
+        "120",
+    ];
+    last_json(&hhma(&[&base[..], args].concat()))
+}
+
+/// Distance of UUV `k`'s position in trace snapshot `snap` to `p`.
+fn uuv_distance(snap: &Value, k: usize, p: [f64; 3]) -> f64 {
+    let pose = &snap["uuvs"][k]["pose"];
+    (0..3)
+        .map(|j| (pose[j].as_f64().unwrap() - p[j]).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// `hhma hcc` prints the summaries the UAV relays, and its MTP override travels
+/// HCC → UAV → (RF, through the emulator) → USV, which sends the operator's
+/// point to the UUV instead of its sweep until `--clear`: in the episode trace
+/// the UUV goes to the point, stays, and leaves after the clear. Real time at
+/// 200× gives the test time to act between ticks it can name.
+#[test]
+fn an_hcc_override_changes_the_mtps_until_it_is_cleared() {
+    let d = scratch("hcc");
+    let cfg = scenario_with(
+        &d,
+        &[
+            ("mission.max_time", 4000.0),
+            ("mission.success_distance", 1e-9),
+        ],
+        |sc| sc.mission.motion = hhma_sim::config::Motion::Ideal,
+    );
+    let (run, ep) = ("hcc", free_endpoint());
+    let sim = sim(
+        &cfg,
+        run,
+        &ep,
+        &[
+            "--status-every",
+            "0.05",
+            "--trace",
+            "--clock",
+            "realtime",
+            "--speed",
+            "200",
+        ],
+    );
+    let agents: Vec<Node> = VEHICLES
+        .iter()
+        .map(|(id, bin)| agent(id, bin, &cfg, run, &ep))
+        .collect();
+    sim.wait_tick(100);
+    let shown = hcc(&ep, run, &["--count", "2", "--every", "0"]);
+    let f0 = &shown["formations"][0];
+    assert_eq!(f0["uuvs"].as_array().unwrap().len(), 3, "{shown}");
+    assert_eq!(f0["estimate"].as_array().unwrap().len(), 4, "{shown}");
+    assert_eq!(f0["overridden"], false, "{shown}");
+    let point = [20.0, 20.0, -30.0];
+    let set = hcc(&ep, run, &["--mtp", "f0/uuv1", "20,20,-30"]);
+    assert_eq!(set["formations"][0]["overridden"], true, "{set}");
+    let t1 = set["tick"].as_u64().unwrap();
+    sim.wait_tick(t1 + 500);
+    let cleared = hcc(&ep, run, &["--clear", "f0"]);
+    assert_eq!(cleared["formations"][0]["overridden"], false, "{cleared}");
+    let t2 = cleared["tick"].as_u64().unwrap();
+    let e = episode(&sim, Duration::from_secs(600));
+    let trace = e["trace"].as_array().unwrap();
+    assert!(trace.len() as u64 > t2 + 600, "{} ticks", trace.len());
+    let before = uuv_distance(&trace[t1 as usize], 0, point);
+    assert!(
+        before > 5.0,
+        "uuv1 was at the point before the override: {before}"
+    );
+    for (t, snap) in trace
+        .iter()
+        .enumerate()
+        .take(t2 as usize)
+        .skip(t1 as usize + 400)
+    {
+        let dist = uuv_distance(snap, 0, point);
+        assert!(
+            dist < 0.5,
+            "tick {t}: uuv1 {dist:.2} m from the operator's MTP"
+        );
+    }
+    let left = (t2 as usize..t2 as usize + 600).any(|t| uuv_distance(&trace[t], 0, point) > 5.0);
+    assert!(left, "uuv1 stayed at the point after the clear");
+    for (node, (id, _)) in agents.into_iter().zip(VEHICLES) {
+        let (status, _) = node.stop();
+        assert!(status.success(), "{id}: {status}");
+    }
+    let (status, _) = sim.stop();
+    assert!(status.success(), "{status}");
+}
+
+/// Bad operator input is a usage error (exit 2, one line), before any session.
+#[test]
+fn hcc_refuses_a_malformed_override() {
+    let out = hhma(&["hcc", "--mtp", "f0/usv", "1,2,3"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("expected a UUV"));
+}
+
+/// How one side (the sim, or all five agents) is started: behind `prefix`
+/// (e.g. `ip netns exec NS`), on `endpoint` (`--listen` / `--connect`), with
+/// `extra` flags.
+struct Side<'a> {
+    prefix: &'a [&'a str],
+    endpoint: &'a str,
+    extra: &'a [&'a str],
+}
+
+/// One lockstep episode of `sim` and the five `agents`; the episode line, after
+/// every process stopped cleanly.
+fn episode_through(sim: Side, agents: Side, cfg: &str, run: &str) -> Value {
+    let extra = [&["--status-every", "0"], sim.extra].concat();
+    let node = sim_with(sim.prefix, cfg, run, sim.endpoint, &extra);
+    let started: Vec<Node> = VEHICLES
+        .iter()
+        .map(|(id, bin)| {
+            agent_with(
+                agents.prefix,
+                id,
+                bin,
+                cfg,
+                run,
+                agents.endpoint,
+                agents.extra,
+            )
+        })
+        .collect();
+    let e = episode(&node, Duration::from_secs(600));
+    for (a, (id, _)) in started.into_iter().zip(VEHICLES) {
+        let (status, report) = a.stop();
+        assert!(status.success(), "{id}: {status}");
+        assert!(report.unwrap()["ticks"].as_u64().unwrap() > 0, "{id}");
+    }
+    let (status, _) = node.stop();
+    assert!(status.success(), "{status}");
+    e
+}
+
+/// The shipped TLS example (configs/zenoh/*-tls.json5, certificates from
+/// scripts/tls-certs.sh) runs an episode with mutual TLS, and an agent without a
+/// client certificate is not let in.
+#[test]
+fn the_tls_example_configs_run_an_episode() {
+    let d = scratch("tls");
+    let certs = d.join("certs");
+    let gen = Command::new("bash")
+        .args(["scripts/tls-certs.sh", "--out", certs.to_str().unwrap()])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(
+        gen.status.success(),
+        "{}",
+        String::from_utf8_lossy(&gen.stderr)
+    );
+    // The example's paths point at configs/zenoh/certs; this test's certificates
+    // live in its scratch directory.
+    let localise = |name: &str| {
+        let src = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("configs/zenoh")
+            .join(name);
+        let text = std::fs::read_to_string(src).unwrap();
+        assert!(text.contains("configs/zenoh/certs/"), "{name}");
+        let p = d.join(name);
+        std::fs::write(
+            &p,
+            text.replace("configs/zenoh/certs", certs.to_str().unwrap()),
+        )
+        .unwrap();
+        p.to_string_lossy().into_owned()
+    };
+    let (router, client) = (localise("router-tls.json5"), localise("agent-tls.json5"));
+    let cfg = scenario(&d, &[("mission.max_time", 200.0)]);
+    let port = free_endpoint().rsplit(':').next().unwrap().to_string();
+    let listen = format!("tls/127.0.0.1:{port}");
+    let connect = format!("tls/localhost:{port}");
+    let e = episode_through(
+        Side {
+            prefix: &[],
+            endpoint: &listen,
+            extra: &["--zenoh-config", &router],
+        },
+        Side {
+            prefix: &[],
+            endpoint: &connect,
+            extra: &["--zenoh-config", &client],
+        },
+        &cfg,
+        "tls",
+    );
+    assert_eq!(e["result"]["ticks"], 200);
+    assert_eq!(total_misses(&e), 0, "{}", e["misses"]);
+    // Without its certificate, an HCC cannot reach the run: the override is
+    // never acknowledged.
+    let anonymous = d.join("anonymous.json5");
+    let text = std::fs::read_to_string(&client).unwrap();
+    let stripped: String = text
+        .lines()
+        .filter(|l| !l.contains("connect_certificate") && !l.contains("connect_private_key"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&anonymous, stripped).unwrap();
+    let sim = sim_with(
+        &[],
+        &cfg,
+        "tls",
+        &listen,
+        &["--zenoh-config", &router, "--status-every", "0"],
+    );
+    let out = hhma(&[
+        "hcc",
+        "--zenoh-config",
+        anonymous.to_str().unwrap(),
+        "--connect",
+        &connect,
+        "--run",
+        "tls",
+        "--clear",
+        "f0",
+        "--timeout",
+        "3",
+    ]);
+    assert!(
+        !out.status.success(),
+        "an HCC without a certificate got through"
+    );
+    drop(sim);
+}
+
+/// Network namespaces (root only): deleted on drop, so a failing test leaves
+/// none behind.
+struct Namespaces(Vec<String>);
+
+impl Drop for Namespaces {
+    fn drop(&mut self) {
+        for ns in &self.0 {
+            let _ = Command::new("ip").args(["netns", "del", ns]).output();
+        }
+    }
+}
+
+fn ip(args: &[&str]) -> Result<(), String> {
+    let out = Command::new("ip")
+        .args(args)
+        .output()
+        .map_err(|e| format!("ip {}: {e}", args.join(" ")))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "ip {}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
+    }
+}
+
+/// Two namespaces joined by a veth pair, 10.77.0.1 (sim) and 10.77.0.2 (agents).
+fn two_hosts(tag: &str) -> Result<Namespaces, String> {
+    let pid = std::process::id();
+    let (a, b) = (
+        format!("hhma-{tag}-sim-{pid}"),
+        format!("hhma-{tag}-veh-{pid}"),
+    );
+    let mut made = Namespaces(Vec::new());
+    for ns in [&a, &b] {
+        ip(&["netns", "add", ns])?;
+        made.0.push(ns.clone());
+        ip(&["-n", ns, "link", "set", "lo", "up"])?;
+    }
+    // Interface names are at most 15 bytes and global until moved.
+    let (va, vb) = (
+        format!("hs{}", pid % 1_000_000),
+        format!("hv{}", pid % 1_000_000),
+    );
+    ip(&["link", "add", &va, "type", "veth", "peer", "name", &vb])?;
+    let placed =
+        ip(&["link", "set", &va, "netns", &a]).and_then(|_| ip(&["link", "set", &vb, "netns", &b]));
+    if let Err(e) = placed {
+        let _ = ip(&["link", "del", &va]);
+        return Err(e);
+    }
+    for (ns, dev, addr) in [(&a, &va, "10.77.0.1/24"), (&b, &vb, "10.77.0.2/24")] {
+        ip(&["-n", ns, "addr", "add", addr, "dev", dev])?;
+        ip(&["-n", ns, "link", "set", dev, "up"])?;
+    }
+    Ok(made)
+}
+
+/// Several machines: the sim in one network namespace listening on its veth
+/// address, the five agents in another connecting across the veth pair, no
+/// loopback between them. The episode is the in-process one.
+#[test]
+fn an_episode_across_two_network_namespaces() {
+    let hosts = match two_hosts("ns") {
+        Ok(h) => h,
+        Err(why) => {
+            eprintln!("skipped: network namespaces cannot be created here ({why})");
+            return;
+        }
+    };
+    let (sim_ns, veh_ns) = (hosts.0[0].clone(), hosts.0[1].clone());
+    let d = scratch("netns");
+    let cfg = scenario(&d, &[("mission.max_time", 300.0)]);
+    let endpoint = "tcp/10.77.0.1:7447";
+    let e = episode_through(
+        Side {
+            prefix: &["ip", "netns", "exec", &sim_ns],
+            endpoint,
+            extra: &[],
+        },
+        Side {
+            prefix: &["ip", "netns", "exec", &veh_ns],
+            endpoint,
+            extra: &[],
+        },
+        &cfg,
+        "netns",
+    );
+    assert_eq!(total_misses(&e), 0, "{}", e["misses"]);
+    assert_eq!(e["result"], in_process_parallel_seed_7(&cfg, &d));
+    drop(hosts);
 }
