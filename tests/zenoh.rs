@@ -30,7 +30,12 @@ fn last_json(out: &Output) -> Value {
 
 /// `hhma run` over Zenoh and in-process: the same episodes, summary and digest.
 fn compare(planner: &str, seed: u64, episodes: u64, max_time: &str) {
-    let d = scratch(&format!("same-{planner}"));
+    compare_with(planner, seed, episodes, max_time, &[]);
+}
+
+/// [`compare`] with `extra` flags for both runs; the Zenoh run's summary.
+fn compare_with(planner: &str, seed: u64, episodes: u64, max_time: &str, extra: &[&str]) -> Value {
+    let d = scratch(&format!("same-{planner}-{}", extra.len()));
     let common = [
         "run",
         "--planner",
@@ -46,11 +51,12 @@ fn compare(planner: &str, seed: u64, episodes: u64, max_time: &str) {
     let zo = d.join("zenoh");
     let io = d.join("in-process");
     let z = last_json(&hhma(
-        &[&common[..], &["--out", zo.to_str().unwrap()]].concat(),
+        &[&common[..], extra, &["--out", zo.to_str().unwrap()]].concat(),
     ));
     let i = last_json(&hhma(
         &[
             &common[..],
+            extra,
             &["--in-process", "--out", io.to_str().unwrap()],
         ]
         .concat(),
@@ -76,6 +82,33 @@ fn compare(planner: &str, seed: u64, episodes: u64, max_time: &str) {
     }
     assert!(zo.join("trajectory.png").is_file());
     assert!(io.join("trajectory.png").is_file());
+    z
+}
+
+/// A moving policy whose actions often leave the contract (its bounds are ten
+/// times the contract's): each `hhma-uuv` counts the actions it replaced and
+/// reports them in its actuators, so the Zenoh summary's `policy_fallbacks`
+/// is the in-process count — and not zero.
+#[test]
+fn policy_fallbacks_over_zenoh_equal_in_process() {
+    use hhma_agents::policy::{export_onnx, MlpPolicy, Role};
+    let d = scratch("wild-policy");
+    let file = d.join("wild-moving.onnx");
+    let mut p = MlpPolicy::random(Role::Moving, &[16], 7);
+    p.action_low.iter_mut().for_each(|x| *x *= 10.0);
+    p.action_high.iter_mut().for_each(|x| *x *= 10.0);
+    export_onnx(&p, &file, &[]).unwrap();
+    let z = compare_with(
+        "parallel",
+        40,
+        3,
+        "200",
+        &["--moving-policy", file.to_str().unwrap()],
+    );
+    for e in z["episodes"].as_array().unwrap() {
+        let n = e["result"]["policy_fallbacks"].as_u64().unwrap();
+        assert!(n > 0, "no fallbacks: {}", e["result"]);
+    }
 }
 
 #[test]
