@@ -4,8 +4,11 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
 
-/// One vehicle of the system. Ordering is the fixed processing order of the sim
-/// (design principle 4): UAV first, then formations in index order, USV before UUVs.
+/// One vehicle of the system. The derived ordering (UAV, then every USV, then
+/// every UUV, each by formation) is a stable key for maps, not the processing
+/// order: the sim and the in-process loop step and submit formation by
+/// formation (UAV, f0/usv, f0/uuv1…3, f1/usv, …; `World::vehicles`), which
+/// differs as soon as there are two formations.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub enum VehicleId {
     /// The single UAV.
