@@ -1,18 +1,20 @@
 #!/usr/bin/env bash
-# The main job on the shipped defaults: build (the dev profile, whose dependencies
-# are optimised; tests share the build), then run a search mission and the
-# comparison against the paper's Table II.
+# The main job on the shipped defaults: build, then a search mission rehearsed
+# over Zenoh with the trained policies, and the comparison against the paper's
+# Table II.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/hhma-target}"
 command -v cargo >/dev/null || { echo "error: cargo not found: install Rust (https://rustup.rs)" >&2; exit 1; }
 if [ -f scripts/setup-python.sh ]; then bash scripts/setup-python.sh; fi
-cargo build --locked --bins
+# The dev profile (dependencies optimised), built exactly as the test command
+# builds it, so that the README's two commands share one build.
+cargo test --workspace --locked --no-run --quiet
 hhma="$CARGO_TARGET_DIR/debug/hhma"
-# The trained policies (models/) on one seed they solve in 59 s, then a baseline.
-"$hhma" episode --config configs/paper.toml --planner rl --seed 108 --out out/demo
-"$hhma" episode --config configs/paper.toml --planner dense-parallel --motion ideal --out out/demo-dense-parallel
-# The rehearsal: the sim and five vehicle processes over Zenoh on loopback, in lockstep.
-"$hhma" run --config configs/paper.toml --planner oracle --out out/demo-zenoh
+# The rehearsal: the sim and five vehicle processes (UAV, USV, three UUVs) over
+# Zenoh on loopback, in lockstep, the USV and UUVs running the shipped policies.
+"$hhma" run --config configs/paper.toml --planner rl --seed 1 --out out/demo
+# Table II: the shipped policies, our homing rules, the paper's four sweeps and
+# the oracle on 200 seeded episodes each, beside the paper's published figures.
 "$hhma" eval --config configs/paper.toml --planner all --episodes 200 --out out/demo-eval
-echo "pictures: out/demo/trajectory.png, out/demo-dense-parallel/trajectory.png, out/demo-zenoh/trajectory.png; tables: out/demo-eval/"
+echo "picture: out/demo/trajectory.png; tables: out/demo-eval/eval.csv, out/demo-eval/eval.json"
