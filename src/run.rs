@@ -340,6 +340,7 @@ pub fn zenoh(plan: &RunPlan) -> Result<RunSummary> {
 fn into_run_episode(ep: SimEpisode) -> RunEpisode {
     let mut result = ep.result;
     result.trace = ep.trace.unwrap_or_default();
+    result.detections = ep.detections.unwrap_or_default();
     RunEpisode {
         result,
         misses: ep.misses,

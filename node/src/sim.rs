@@ -174,6 +174,10 @@ pub struct SimEpisode {
     /// Every tick's true state, with `--trace`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trace: Option<Vec<Snapshot>>,
+    /// The sonar detections the USVs received, with their time, with
+    /// `--trace` (for the trajectory plot, like the in-process one's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detections: Option<Vec<(f64, [f64; 3])>>,
 }
 
 impl SimEpisode {
@@ -842,6 +846,10 @@ impl<'s> Episode<'s> {
         let mut result = self.ocean.finish();
         result.policy_fallbacks = self.fallbacks.values().sum();
         let trace = self.spec.record.then(|| std::mem::take(&mut result.trace));
+        let detections = self
+            .spec
+            .record
+            .then(|| std::mem::take(&mut result.detections));
         SimEpisode {
             ticks_per_s: result.ticks as f64 / wall_s.max(1e-9),
             result,
@@ -856,6 +864,7 @@ impl<'s> Episode<'s> {
             realtime,
             wall_s,
             trace,
+            detections,
         }
     }
 }
