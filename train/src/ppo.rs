@@ -551,33 +551,26 @@ pub(crate) fn update(
     let old_logp = Tensor::from_slice(s.logp, big_n, &Device::Cpu)?;
     let adv = Tensor::from_slice(&s.adv, big_n, &Device::Cpu)?;
     let ret = Tensor::from_slice(&s.ret, big_n, &Device::Cpu)?;
-    let mut idx: Vec<u32> = (0..big_n as u32).collect();
     let (mut pl, mut vl, mut kl, mut batches) = (0.0, 0.0, 0.0, 0.0);
-    for _ in 0..cfg.epochs {
-        // Fisher–Yates from the shuffle stream.
-        for i in (1..big_n).rev() {
-            idx.swap(i, shuffle.random_range(0..=i));
-        }
-        for chunk in idx.chunks(cfg.minibatch) {
-            let sel = Tensor::from_slice(chunk, chunk.len(), &Device::Cpu)?;
-            let gather = |t: &Tensor| t.index_select(&sel, 0);
-            let (p, v, k) = minibatch_step(
-                net,
-                adam,
-                cfg,
-                &gather(s.actor_obs)?,
-                &gather(s.critic_obs)?,
-                &gather(&z)?,
-                &gather(&old_logp)?,
-                &gather(&adv)?,
-                &gather(&ret)?,
-            )?;
-            pl += p;
-            vl += v;
-            kl += k;
-            batches += 1.0;
-        }
-    }
+    for_each_minibatch(cfg, shuffle, big_n, |sel| {
+        let gather = |t: &Tensor| t.index_select(sel, 0);
+        let (p, v, k) = minibatch_step(
+            net,
+            adam,
+            cfg,
+            &gather(s.actor_obs)?,
+            &gather(s.critic_obs)?,
+            &gather(&z)?,
+            &gather(&old_logp)?,
+            &gather(&adv)?,
+            &gather(&ret)?,
+        )?;
+        pl += p;
+        vl += v;
+        kl += k;
+        batches += 1.0;
+        Ok(())
+    })?;
     stats.policy_loss = pl / batches;
     stats.value_loss = vl / batches;
     stats.approx_kl = kl / batches;
@@ -642,6 +635,26 @@ fn minibatch_step(
     Ok((scalar(&policy_loss)?, scalar(&value_loss)?, kl))
 }
 
+/// `cfg.epochs` passes over `n` rows, each a Fisher–Yates shuffle from the
+/// `shuffle` stream cut into `cfg.minibatch`-row index tensors handed to `step`.
+fn for_each_minibatch(
+    cfg: &PpoConfig,
+    shuffle: &mut ChaCha8Rng,
+    n: usize,
+    mut step: impl FnMut(&Tensor) -> Result<()>,
+) -> Result<()> {
+    let mut idx: Vec<u32> = (0..n as u32).collect();
+    for _ in 0..cfg.epochs {
+        for i in (1..n).rev() {
+            idx.swap(i, shuffle.random_range(0..=i));
+        }
+        for chunk in idx.chunks(cfg.minibatch) {
+            step(&Tensor::from_slice(chunk, chunk.len(), &Device::Cpu)?)?;
+        }
+    }
+    Ok(())
+}
+
 /// One Adam step down `loss`, the gradient's global norm clipped to
 /// `cfg.max_grad_norm`.
 fn descend(net: &ActorCritic, adam: &mut Adam, cfg: &PpoConfig, loss: &Tensor) -> Result<()> {
@@ -680,31 +693,24 @@ pub(crate) fn imitate(
 ) -> Result<()> {
     let big_n = s.ret.len();
     let ret = Tensor::from_slice(&s.ret, big_n, &Device::Cpu)?;
-    let mut idx: Vec<u32> = (0..big_n as u32).collect();
     let (mut cl, mut vl, mut batches) = (0.0, 0.0, 0.0);
-    for _ in 0..cfg.epochs {
-        for i in (1..big_n).rev() {
-            idx.swap(i, shuffle.random_range(0..=i));
-        }
-        for chunk in idx.chunks(cfg.minibatch) {
-            let sel = Tensor::from_slice(chunk, chunk.len(), &Device::Cpu)?;
-            let mu = net.actor.forward(&s.actor_obs.index_select(&sel, 0)?)?;
-            let fraction = mu.tanh()?.affine(0.5, 0.5)?;
-            let clone_loss = (fraction - target.index_select(&sel, 0)?)?
-                .sqr()?
-                .mean_all()?;
-            let v = net
-                .critic
-                .forward(&s.critic_obs.index_select(&sel, 0)?)?
-                .squeeze(1)?;
-            let value_loss = (v - ret.index_select(&sel, 0)?)?.sqr()?.mean_all()?;
-            let loss = (&clone_loss + value_loss.affine(cfg.vf_coef, 0.0)?)?;
-            descend(net, adam, cfg, &loss)?;
-            cl += clone_loss.to_scalar::<f32>()? as f64;
-            vl += value_loss.to_scalar::<f32>()? as f64;
-            batches += 1.0;
-        }
-    }
+    for_each_minibatch(cfg, shuffle, big_n, |sel| {
+        let gather = |t: &Tensor| t.index_select(sel, 0);
+        let fraction = net
+            .actor
+            .forward(&gather(s.actor_obs)?)?
+            .tanh()?
+            .affine(0.5, 0.5)?;
+        let clone_loss = (fraction - gather(target)?)?.sqr()?.mean_all()?;
+        let v = net.critic.forward(&gather(s.critic_obs)?)?.squeeze(1)?;
+        let value_loss = (v - gather(&ret)?)?.sqr()?.mean_all()?;
+        let loss = (&clone_loss + value_loss.affine(cfg.vf_coef, 0.0)?)?;
+        descend(net, adam, cfg, &loss)?;
+        cl += clone_loss.to_scalar::<f32>()? as f64;
+        vl += value_loss.to_scalar::<f32>()? as f64;
+        batches += 1.0;
+        Ok(())
+    })?;
     stats.policy_loss = cl / batches;
     stats.value_loss = vl / batches;
     Ok(())
