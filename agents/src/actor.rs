@@ -5,7 +5,7 @@
 //! trainer's sampling network. The computers only ever see actions that passed
 //! [`Guard::check`]: a failed call, a NaN, an infinity or a value outside the
 //! role's contract is counted, logged (rate-limited) and replaced by the
-//! caller's safe default (design principle 5).
+//! caller's safe default (docs/architecture.md#bad-input-is-counted-never-fatal).
 
 use crate::policy::{Policy, Role};
 

@@ -1,5 +1,5 @@
 //! The in-process mission loop: world + vehicle computers + link emulator, stepping
-//! at dt with no I/O and no clock (design principle 1).
+//! at dt with no I/O and no clock (docs/architecture.md#the-tick).
 //!
 //! Per tick: the world senses (and applies the success rule); frames due by now are
 //! delivered to their receivers' inboxes; every computer steps in the fixed vehicle

@@ -1,5 +1,5 @@
 //! ONNX Runtime and tract give the same actions, and both match the Rust
-//! reference `MlpPolicy::forward` (design.md, "ONNX Runtime").
+//! reference `MlpPolicy::forward` (docs/architecture.md#inference-backends).
 //!
 //! `ort` fixes its backend once per process, so the test runs itself twice
 //! as a worker process per backend and compares what the workers wrote.

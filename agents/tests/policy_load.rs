@@ -1,5 +1,6 @@
 //! Loading policy files: good files run; every kind of bad file is refused
-//! with its own error naming the file and the expectation (principle 3).
+//! with its own error naming the file and the expectation
+//! (docs/architecture.md#policy-contract).
 
 mod policy_support;
 

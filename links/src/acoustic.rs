@@ -1,6 +1,6 @@
 //! The acoustic channel (UUV ↔ USV): the simple model users sweep, and a physical
-//! model whose packet error rate follows from sonar-equation figures (design.md
-//! "Channels"). Both share the delay formula and range gate of [`Channel`].
+//! model whose packet error rate follows from sonar-equation figures
+//! (docs/architecture.md#links-and-the-frame-emulator). Both share the delay formula and range gate of [`Channel`].
 
 use crate::channel::Channel;
 use crate::config::{AcousticConfig, AcousticModel, PhysicalConfig};

@@ -33,8 +33,8 @@ pub enum AcousticModel {
     /// Bernoulli loss with probability `loss`: the knob users sweep.
     #[default]
     Simple,
-    /// Packet error rate from Thorp absorption, Urick noise and BPSK (design.md
-    /// "Channels"), with `loss` as an additional independent Bernoulli loss.
+    /// Packet error rate from Thorp absorption, Urick noise and BPSK
+    /// (docs/architecture.md#links-and-the-frame-emulator), with `loss` as an additional independent Bernoulli loss.
     Physical,
 }
 

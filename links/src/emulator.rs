@@ -1,9 +1,9 @@
 //! The frame emulator: decides every link frame's fate (delivered at t, or dropped
 //! for range / loss / collision) and holds delivered frames until their arrival time.
 //!
-//! It is sans-IO (design principle 1): the in-process mission loop and the Zenoh sim
+//! It is sans-IO (docs/architecture.md#the-tick): the in-process mission loop and the Zenoh sim
 //! node both feed it frames with sim-time stamps and true positions, and ask it for
-//! what is due. Determinism (principle 4): each (link, sender) pair draws from its
+//! what is due. Determinism (docs/architecture.md#determinism): each (link, sender) pair draws from its
 //! own named stream `rng::stream(seed, "link/acoustic" | "link/rf", sender)`, and every
 //! frame takes exactly two draws from it (loss, then jitter) whatever its fate. So
 //! frame n of a sender always sees the same numbers, independent of other senders,
@@ -46,7 +46,8 @@ impl Link {
 }
 
 /// One frame from one sender to one receiver (the caller fans broadcasts out), with
-/// the true positions at send time, which only the sim knows (design principle 2).
+/// the true positions at send time, which only the sim knows
+/// (docs/architecture.md#links-and-the-frame-emulator).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Frame {
     pub link: Link,
@@ -232,7 +233,8 @@ impl Serialize for LinkStats {
     }
 }
 
-/// Per-link counters, reported in the episode summary (design.md "Channels").
+/// Per-link counters, reported in the episode summary
+/// (docs/architecture.md#links-and-the-frame-emulator).
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct EmulatorStats {
     pub acoustic: LinkStats,

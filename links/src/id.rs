@@ -1,4 +1,5 @@
-//! Vehicle identifiers: `uav`, `f<k>/usv`, `f<k>/uuv<i>` (design.md, Zenoh keys).
+//! Vehicle identifiers: `uav`, `f<k>/usv`, `f<k>/uuv<i>`
+//! (docs/architecture.md#zenoh-keys).
 
 use serde::{Deserialize, Serialize};
 use std::fmt;

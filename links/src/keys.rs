@@ -1,5 +1,5 @@
-//! The Zenoh key-expression scheme (design.md "Zenoh"), as typed builders and a
-//! parser over plain strings, so this crate needs no zenoh dependency and every node
+//! The Zenoh key-expression scheme (docs/architecture.md#zenoh-keys), as typed
+//! builders and a parser over plain strings, so this crate needs no zenoh dependency and every node
 //! spells keys the same way.
 //!
 //! All keys live under `hhma/<run>/`:

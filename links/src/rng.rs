@@ -1,4 +1,4 @@
-//! Named random streams (design principle 4).
+//! Named random streams (docs/architecture.md#determinism).
 //!
 //! Every random draw in an episode comes from a ChaCha stream keyed by
 //! (episode seed, stream name, entity). Streams never share state, so adding a

@@ -1,5 +1,5 @@
 //! The one versioned envelope every message travels in, over Zenoh and through the
-//! in-process emulator alike (design.md "Zenoh", "Messages").
+//! in-process emulator alike (docs/architecture.md#messages-and-the-envelope).
 //!
 //! Layout: `b"HM"`, one version byte, then postcard of `(tick, sender, body)`.
 //! The magic lets a receiver tell a stray publisher from a garbled frame; the version

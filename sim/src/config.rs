@@ -1,7 +1,8 @@
 //! Scenario configuration: TOML, unknown keys rejected, every range validated.
 //!
-//! One `seed` drives every random stream of an episode (design principle 4); the
-//! evaluation derives episode `i`'s seed as `seed + i`.
+//! One `seed` drives every random stream of an episode
+//! (docs/architecture.md#determinism); the evaluation derives episode `i`'s seed
+//! as `seed + i`.
 
 use crate::sonar::SonarConfig;
 use crate::uav::UavConfig;

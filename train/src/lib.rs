@@ -1,5 +1,5 @@
 //! hhma-train: offline training of the policies the vehicles deploy as ONNX
-//! files (design.md, "Policies are files with a contract").
+//! files (docs/architecture.md#policy-contract).
 //!
 //! PPO ([`ppo`]), the moving policy π^M ([`moving`], paper Sec. IV-A) and
 //! MPRL (IPPO with centralised critics) for estimating + planning ([`search`]).

@@ -19,7 +19,7 @@
 //!   step be formed without sensing (which would consume the sonar stream).
 //!   That bootstrap uses O^E(t) for π^P's critic too (O^E(t+1) is not known
 //!   before π^E acts at t+1).
-//! - Eq. 13 (as design.md reads it): R^E = 0.7·R1 + 0.3·R2 + R3 with
+//! - Eq. 13 (read as in docs/architecture.md#subtasks-and-rewards): R^E = 0.7·R1 + 0.3·R2 + R3 with
 //!   R1 = −d^{E2T}/d_max^{E2T} (the printed +d would reward a bad estimate),
 //!   R2 = −0.1 if r − d < 0 (target outside the sphere), 1 if 0 ≤ r − d < 5,
 //!   0 if r − d ≥ 5, R3 = 5 if d ≤ 10 and r − d > 0.

@@ -10,7 +10,7 @@
 //!   formation origin (0 for the paper's single formation), so one policy
 //!   serves every formation of a scenario; MTPs are shifted back.
 //! - κ = [β, sx, sy, sz] with the sonar fix in the (formation) earth frame,
-//!   zeros when not detected (design.md, FLS sonar).
+//!   zeros when not detected (docs/architecture.md#sonar).
 //! - Eq. 11 is applied here, in the computer, not in the graph: [O^E(t),
 //!   r^E(t)] = (1 − λ)[O^E(t−1), r^E(t−1)] + λ[O′, r′].
 //! - O^E(0), r^E(0): the centre of the target region and its half-diagonal

@@ -1,7 +1,7 @@
 //! The contract between a policy file and the vehicle computer that runs it.
 //!
-//! Design principle 3: a policy is a file that declares its role, and the
-//! computer refuses a file whose declared role or tensor signature does not
+//! A policy is a file that declares its role (docs/architecture.md#policy-contract),
+//! and the computer refuses a file whose declared role or tensor signature does not
 //! match the slot it is loaded into. Everything a policy author needs to know
 //! to produce a compatible file (PyTorch, JAX or our trainer) is written here:
 //! tensor names, shapes, dtypes, the metadata keys, the order of observation
@@ -57,7 +57,8 @@ const MOVING_ACTIONS: &str = "au,av,aw,aq,ar";
 const ESTIMATING_ACTIONS: &str = "ox,oy,oz,r,lambda";
 const PLANNING_ACTIONS: &str = "x1,y1,z1,x2,y2,z2,x3,y3,z3";
 
-/// Acceleration bounds a_b of the UUV model (design.md: [0.4, 0.4, 0.4, π/30, π/30]).
+/// Acceleration bounds a_b of the UUV model (paper Table I: [0.4, 0.4, 0.4, π/30, π/30];
+/// docs/architecture.md#frames-and-the-uuv).
 const MOVING_HIGH: [f32; 5] = [0.4, 0.4, 0.4, PI / 30.0, PI / 30.0];
 const MOVING_LOW: [f32; 5] = [-0.4, -0.4, -0.4, -PI / 30.0, -PI / 30.0];
 /// Sphere centre inside the UUV search cube, radius 1..200 m, λ ∈ [0, 1].
@@ -144,7 +145,8 @@ impl Role {
 
     /// Checks one action row against this role's bounds, so the deploying
     /// computer can reject a NaN or out-of-range action and fall back to a safe
-    /// default (principle 5) instead of steering a vehicle with it.
+    /// default (docs/architecture.md#bad-input-is-counted-never-fatal) instead of
+    /// steering a vehicle with it.
     ///
     /// A float32 rounding excess of up to 1e-5 of the range is accepted: a
     /// squashed output can land one ulp past a bound.

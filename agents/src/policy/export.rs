@@ -2,8 +2,9 @@
 //!
 //! The trainer produces plain weight matrices; this module turns them into a
 //! self-contained ONNX graph with the observation normalisation and the
-//! action squashing inside it (principle 3: the file maps physical
-//! observations to physical actions, so any runtime can run it unchanged).
+//! action squashing inside it (docs/architecture.md#policy-contract: the file
+//! maps physical observations to physical actions, so any runtime can run it
+//! unchanged).
 //! The protobuf messages are the prost types that `tract-onnx` ships, so no
 //! encoding is written by hand.
 
