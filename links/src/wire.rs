@@ -248,33 +248,170 @@ mod tests {
         }
     }
 
+    /// The real header, `MAGIC` then `VERSION`: what every test that wants to
+    /// reach the body decoder must put in front of its payload.
+    fn header() -> Vec<u8> {
+        let mut bytes = MAGIC.to_vec();
+        bytes.push(VERSION);
+        bytes
+    }
+
+    fn is_header_error(err: &DecodeError) -> bool {
+        matches!(
+            err,
+            DecodeError::TooShort(_)
+                | DecodeError::BadMagic(_)
+                | DecodeError::VersionMismatch { .. }
+        )
+    }
+
+    /// What `decode` accepted is a fixed point of `encode ∘ decode`. Compared as
+    /// bytes: a random body may hold a NaN, which `PartialEq` calls unequal to itself.
+    fn reencodes(env: &Envelope) -> Result<(), TestCaseError> {
+        let bytes = encode(env);
+        let back = decode(&bytes);
+        prop_assert!(
+            back.is_ok(),
+            "{:?} re-encodes to undecodable {:02x?}",
+            env,
+            bytes
+        );
+        prop_assert_eq!(encode(&back.unwrap()), bytes);
+        Ok(())
+    }
+
+    /// A payload for behind the header: random bytes (which mostly stop at the first
+    /// enum tag), or an encoded envelope's payload with a few bytes overwritten and
+    /// perhaps cut short (which gets deep into every body).
+    fn payload() -> impl Strategy<Value = Vec<u8>> {
+        use proptest::sample::Index;
+        let edited = (
+            envelope(),
+            vec((any::<Index>(), any::<u8>()), 1..4),
+            option::of(any::<Index>()),
+        )
+            .prop_map(|(env, edits, cut)| {
+                let mut payload = encode(&env)[HEADER_LEN..].to_vec();
+                for (at, byte) in edits {
+                    let at = at.index(payload.len());
+                    payload[at] = byte;
+                }
+                if let Some(cut) = cut {
+                    payload.truncate(cut.index(payload.len()));
+                }
+                payload
+            });
+        prop_oneof![vec(any::<u8>(), 0..128), edited]
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(10_000))]
 
-        /// Bodies of random bytes behind a valid header: whatever they are, no panic
-        /// (and anything accepted re-decodes identically).
+        /// Bodies of random or damaged bytes behind the real header: whatever they
+        /// are, no panic, never a header error (so every case reached the body
+        /// decoder), and anything accepted re-encodes stably.
         #[test]
-        fn random_bodies_never_panic(tail in vec(any::<u8>(), 0..128)) {
-            let mut bytes = b"HM\x01".to_vec();
+        fn random_bodies_never_panic(tail in payload()) {
+            let mut bytes = header();
             bytes.extend_from_slice(&tail);
-            if let Ok(env) = decode(&bytes) {
-                prop_assert_eq!(decode(&encode(&env)), Ok(env));
+            match decode(&bytes) {
+                Ok(env) => reencodes(&env)?,
+                Err(err) => prop_assert!(!is_header_error(&err), "{:?} behind a valid header", err),
             }
         }
     }
 
+    /// Damaged envelopes behind the real header, tallied: a good share still decode
+    /// (a byte inside a float is just another float) and re-encode stably, and the
+    /// rest fail in the body (tags, varints, lengths, trailing bytes), never in the
+    /// header. Shows the decoder is reached and exercised, not just its header check.
+    #[test]
+    fn damaged_envelopes_reach_the_body_decoder() {
+        use proptest::strategy::ValueTree;
+        use proptest::test_runner::TestRunner;
+        let mut runner = TestRunner::deterministic();
+        let mut rng = crate::rng::stream(0, "test/wire/damaged", 0);
+        let n = 5_000;
+        let (mut ok, mut malformed, mut trailing) = (0, 0, 0);
+        for _ in 0..n {
+            let env = envelope().new_tree(&mut runner).unwrap().current();
+            let mut bytes = encode(&env);
+            let at = rng.random_range(HEADER_LEN..bytes.len());
+            bytes[at] = rng.random();
+            match decode(&bytes) {
+                Ok(env) => {
+                    reencodes(&env).unwrap();
+                    ok += 1;
+                }
+                Err(DecodeError::Malformed(_)) => malformed += 1,
+                Err(DecodeError::TrailingBytes(_)) => trailing += 1,
+                Err(err) => panic!("{err:?} behind a valid header: {bytes:02x?}"),
+            }
+        }
+        assert_eq!(ok + malformed + trailing, n);
+        assert!(ok >= n / 2, "{ok} of {n} decoded");
+        assert!(malformed >= n / 50, "{malformed} of {n} malformed");
+        assert!(trailing >= n / 200, "{trailing} of {n} with trailing bytes");
+    }
+
+    /// Random byte strings are errors, each failing where it should: too short,
+    /// bad magic, or (behind the real magic and a wrong version) a version
+    /// mismatch. Behind the real header the same bytes reach the body decoder and
+    /// fail there (or, rarely, decode and re-encode stably).
     #[test]
     fn random_byte_strings_are_errors() {
         let mut rng = crate::rng::stream(0, "test/wire", 0);
-        for _ in 0..10_000 {
+        let n = 10_000;
+        let (mut checked, mut short, mut magic, mut version, mut body) = (0, 0, 0, 0, 0);
+        for _ in 0..n {
             let mut bytes = vec![0u8; rng.random_range(0..96)];
             rng.fill_bytes(&mut bytes);
-            // A random string starts with b"HM\x01" with probability 2⁻²⁴; skip those.
-            if bytes.starts_with(b"HM\x01") {
+            // A random string starts with the real header with probability 2⁻²⁴;
+            // skip those.
+            if bytes.starts_with(&header()) {
                 continue;
             }
-            assert!(decode(&bytes).is_err(), "{bytes:02x?}");
+            checked += 1;
+            match decode(&bytes) {
+                Err(DecodeError::TooShort(_)) => short += 1,
+                Err(DecodeError::BadMagic(_)) => magic += 1,
+                // The right magic by chance (2⁻¹⁶), a wrong version byte.
+                Err(DecodeError::VersionMismatch { got, .. })
+                    if bytes[..2] == MAGIC && got == bytes[2] => {}
+                other => panic!("{other:?} from {bytes:02x?}"),
+            }
+
+            let got = rng.random_range(0..=u8::MAX - 1);
+            let got = if got >= VERSION { got + 1 } else { got };
+            let mut stale = MAGIC.to_vec();
+            stale.push(got);
+            stale.extend_from_slice(&bytes);
+            assert_eq!(
+                decode(&stale),
+                Err(DecodeError::VersionMismatch {
+                    got,
+                    expected: VERSION
+                })
+            );
+            version += 1;
+
+            let mut framed = header();
+            framed.extend_from_slice(&bytes);
+            match decode(&framed) {
+                Ok(env) => reencodes(&env).unwrap(),
+                Err(DecodeError::Malformed(_) | DecodeError::TrailingBytes(_)) => body += 1,
+                Err(err) => panic!("{err:?} behind a valid header: {framed:02x?}"),
+            }
         }
+        assert!(
+            short > 0 && magic > 0,
+            "{short} too short, {magic} bad magic"
+        );
+        assert_eq!(version, checked);
+        assert!(
+            body >= checked * 99 / 100,
+            "{body} of {checked} failed in the body"
+        );
     }
 
     fn sample() -> Vec<u8> {
