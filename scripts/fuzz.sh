@@ -6,14 +6,15 @@
 #   scripts/fuzz.sh [MINUTES] [TARGET...]      # no TARGET: every target
 #
 # Exits non-zero if any target crashed (a panic, a timeout or running out of memory),
-# after printing where the reproducing input is. After a clean run the target's corpus
-# is minimised (cargo fuzz cmin) so what gets committed stays small.
+# after printing where the reproducing input is. After a clean run a corpus that grew
+# past 1 MB is minimised (cargo fuzz cmin) so what gets committed stays small; cmin
+# renames every file, so it is not run on a corpus that is still small.
 #
 # Works on stable Rust: RUSTC_BOOTSTRAP=1 lets it take the sanitizer flags cargo-fuzz
 # passes. Fuzz builds rebuild every dependency with those flags, so they use their own
 # target dir ($HHMA_FUZZ_TARGET_DIR, default ~/.cache/hhma-fuzz-target).
 # Environment: FUZZ_SANITIZER (address, the default, or none: about twice the
-# executions/s), FUZZ_CMIN=0 to keep the corpus as the run left it.
+# executions/s), FUZZ_CMIN=1 to minimise the corpus whatever its size, FUZZ_CMIN=0 never.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -77,12 +78,13 @@ for t in "${targets[@]}"; do
         failed+=("$t")
         continue
     fi
-    if [ "${FUZZ_CMIN:-1}" != 0 ]; then
+    size_kb=$(du -sk --apparent-size "$corpus" | cut -f1)
+    if [ "${FUZZ_CMIN:-}" = 1 ] || { [ "${FUZZ_CMIN:-}" != 0 ] && [ "$size_kb" -gt 1024 ]; }; then
         echo "== $t: minimising the corpus"
         cargo fuzz cmin "${build_flags[@]}" "$t" "$corpus" >"$logs/$t.cmin.log" 2>&1 ||
             { echo "cmin failed, see $logs/$t.cmin.log" >&2; failed+=("$t (cmin)"); continue; }
-        echo "== $t: corpus $(ls "$corpus" | wc -l) inputs, $(du -sh --apparent-size "$corpus" | cut -f1)"
     fi
+    echo "== $t: corpus $(ls "$corpus" | wc -l) inputs, $(du -sh --apparent-size "$corpus" | cut -f1)"
 done
 
 if [ ${#failed[@]} -gt 0 ]; then
