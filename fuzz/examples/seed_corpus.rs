@@ -168,8 +168,6 @@ fn main() {
 
     let run = Run::new("r7").unwrap();
     let keys = [
-        ("hello", Key::Hello(uuv)),
-        ("welcome", Key::Welcome(VehicleId::Uav)),
         ("sim-alive", Key::SimAlive),
         ("hcc-summary", Key::HccSummary),
         ("hcc-override", Key::HccOverride),
@@ -195,6 +193,10 @@ fn main() {
         let text = format!("{run}\n{}", key.to_keyexpr(&run));
         write(&corpus.join("key"), name, text.as_bytes());
     }
+    // The handshake keys, spelled out (not built from `Key` variants, so this
+    // builds whether or not the links crate in the tree has them yet).
+    write(&corpus.join("key"), "hello", b"r7\nhhma/r7/f0/uuv1/hello");
+    write(&corpus.join("key"), "welcome", b"r7\nhhma/r7/uav/welcome");
     // One under another run, to exercise the run-name side.
     write(
         &corpus.join("key"),
