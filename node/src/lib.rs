@@ -15,6 +15,7 @@
 //! No IO crate reaches into `hhma-sim`, `hhma-agents` or `hhma-links`: training and
 //! evaluation build without Zenoh.
 
+pub mod acl;
 pub mod agent;
 pub mod drops;
 pub mod hcc;

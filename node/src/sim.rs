@@ -92,6 +92,13 @@ pub struct SimArgs {
     /// Seconds between status lines; 0 for none.
     #[arg(long, default_value_t = 1.0)]
     pub status_every: f64,
+    /// Print the router's Zenoh configuration for `--config` and `--run` (mutual
+    /// TLS and the default-deny access control of `acl`) and exit.
+    #[arg(long)]
+    pub print_acl: bool,
+    /// Print the scenario's vehicle ids, one per line, and exit.
+    #[arg(long)]
+    pub print_vehicles: bool,
 }
 
 /// How ticks advance.
@@ -647,6 +654,9 @@ fn secs(name: &str, v: f64) -> Result<Duration> {
 
 /// Runs the sim node to the end of its episodes.
 pub async fn run(args: SimArgs) -> Result<()> {
+    if args.print_acl || args.print_vehicles {
+        return crate::acl::print(&args.config, &args.run, args.print_acl);
+    }
     let sc = Scenario::from_file(&args.config).map_err(usage)?;
     let planner: PlannerKind = args.planner.parse().map_err(usage)?;
     let run = Run::new(args.run.clone()).map_err(usage)?;
