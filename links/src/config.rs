@@ -13,6 +13,7 @@
 //! communication. Presets therefore write out every physical value they rely on
 //! (e.g. `sound_speed = 1500.0`). TOML spells infinity `inf`.
 
+use crate::interval::Interval;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -186,15 +187,16 @@ enum Range {
 
 impl Range {
     fn contains(self, v: f64) -> bool {
-        match self {
-            Range::Unit => (0.0..=1.0).contains(&v),
-            Range::NonNegative => v.is_finite() && v >= 0.0,
-            Range::PositiveOrInf => v > 0.0,
-            Range::Positive => v.is_finite() && v > 0.0,
-            Range::Finite => v.is_finite(),
-            Range::Carrier => (0.4..=1000.0).contains(&v),
-            Range::Spreading => (1.0..=2.0).contains(&v),
-        }
+        let within = match self {
+            Range::Unit => Interval::closed(0.0, 1.0),
+            Range::NonNegative => Interval::closed(0.0, f64::MAX),
+            Range::PositiveOrInf => Interval::open_below(0.0, f64::INFINITY),
+            Range::Positive => Interval::open_below(0.0, f64::MAX),
+            Range::Finite => Interval::closed(f64::MIN, f64::MAX),
+            Range::Carrier => Interval::closed(0.4, 1000.0),
+            Range::Spreading => Interval::closed(1.0, 2.0),
+        };
+        within.contains(v)
     }
 
     fn describe(self) -> &'static str {

@@ -156,8 +156,8 @@ impl DelayHistogram {
         if self.count == 0 {
             return None;
         }
-        // Nearest-rank percentile: the smallest delay with ≥ 99 % of samples at or below.
-        let rank = (0.99 * self.count as f64).ceil() as u64;
+        // The smallest delay with ≥ 99 % of samples at or below.
+        let rank = crate::stats::nearest_rank(0.99, self.count as usize) as u64;
         let mut seen = 0;
         let bin = self
             .bins

@@ -11,10 +11,12 @@ pub mod channel;
 pub mod config;
 pub mod emulator;
 pub mod id;
+pub mod interval;
 pub mod keys;
 pub mod msg;
 pub mod rf;
 pub mod rng;
+pub mod stats;
 #[cfg(test)]
 mod testing;
 pub mod wire;

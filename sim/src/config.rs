@@ -8,6 +8,7 @@ use crate::sonar::SonarConfig;
 use crate::uav::UavConfig;
 use crate::usv::UsvConfig;
 use crate::uuv::UuvLimits;
+use hhma_links::interval::Interval;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -199,28 +200,21 @@ struct Bad {
     allowed: String,
 }
 
-fn check(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), Bad> {
-    if v.is_finite() && v >= lo && v <= hi {
+fn check(key: &str, v: f64, within: Interval) -> Result<(), Bad> {
+    if within.contains(v) {
         Ok(())
     } else {
         Err(Bad {
             key: key.into(),
             value: v.to_string(),
-            allowed: format!("must be a number in [{lo}, {hi}]"),
+            allowed: format!("must be a number in {within}"),
         })
     }
 }
 
-fn check_pos(key: &str, v: f64, hi: f64) -> Result<(), Bad> {
-    if v.is_finite() && v > 0.0 && v <= hi {
-        Ok(())
-    } else {
-        Err(Bad {
-            key: key.into(),
-            value: v.to_string(),
-            allowed: format!("must be a number in (0, {hi}]"),
-        })
-    }
+/// `(0, hi]`: most scenario numbers are positive sizes, speeds or times.
+fn positive(hi: f64) -> Interval {
+    Interval::open_below(0.0, hi)
 }
 
 impl Scenario {
@@ -304,58 +298,103 @@ impl Scenario {
     fn validate(&self) -> Result<(), Bad> {
         use std::f64::consts::PI;
         let m = &self.mission;
-        check_pos("mission.dt", m.dt, 10.0)?;
-        check_pos("mission.max_time", m.max_time, 1e6)?;
-        check_pos("mission.success_distance", m.success_distance, 1000.0)?;
-        check_pos("mission.ideal_speed", m.ideal_speed, 100.0)?;
+        check("mission.dt", m.dt, positive(10.0))?;
+        check("mission.max_time", m.max_time, positive(1e6))?;
+        check(
+            "mission.success_distance",
+            m.success_distance,
+            positive(1000.0),
+        )?;
+        check("mission.ideal_speed", m.ideal_speed, positive(100.0))?;
         for k in 0..3 {
-            check_pos(&format!("region.uuv_box[{k}]"), self.region.uuv_box[k], 1e5)?;
+            check(
+                &format!("region.uuv_box[{k}]"),
+                self.region.uuv_box[k],
+                positive(1e5),
+            )?;
             check(
                 &format!("region.target_min[{k}]"),
                 self.region.target_min[k],
-                -1e5,
-                1e5,
+                Interval::closed(-1e5, 1e5),
             )?;
             check(
                 &format!("region.target_max[{k}]"),
                 self.region.target_max[k],
-                self.region.target_min[k],
-                1e5,
+                Interval::closed(self.region.target_min[k], 1e5),
             )?;
         }
-        check("region.target_max[2]", self.region.target_max[2], -1e5, 0.0)?;
+        check(
+            "region.target_max[2]",
+            self.region.target_max[2],
+            Interval::closed(-1e5, 0.0),
+        )?;
         for k in 0..5 {
-            check_pos(&format!("uuv.v_bound[{k}]"), self.uuv.v_bound[k], 100.0)?;
-            check_pos(&format!("uuv.a_bound[{k}]"), self.uuv.a_bound[k], 100.0)?;
+            check(
+                &format!("uuv.v_bound[{k}]"),
+                self.uuv.v_bound[k],
+                positive(100.0),
+            )?;
+            check(
+                &format!("uuv.a_bound[{k}]"),
+                self.uuv.a_bound[k],
+                positive(100.0),
+            )?;
         }
-        check_pos("uuv.pitch_limit", self.uuv.pitch_limit, PI / 2.0 - 0.01)?;
-        check("uuv.substeps", self.uuv.substeps as f64, 1.0, 100.0)?;
-        check_pos("sonar.range", self.sonar.range, 10_000.0)?;
-        check_pos("sonar.half_azimuth", self.sonar.half_azimuth, PI)?;
-        check_pos("sonar.half_elevation", self.sonar.half_elevation, PI / 2.0)?;
-        check("sonar.offset", self.sonar.offset, -10.0, 10.0)?;
-        check("sonar.noise_scale", self.sonar.noise_scale, 0.0, 10.0)?;
-        check_pos("usv.max_speed", self.usv.max_speed, 100.0)?;
-        check_pos("usv.max_accel", self.usv.max_accel, 100.0)?;
-        check_pos("usv.max_yaw_rate", self.usv.max_yaw_rate, 10.0)?;
-        check_pos("usv.d_max", self.usv.d_max, 1e5)?;
-        check_pos("uav.altitude", self.uav.altitude, 1e4)?;
-        check_pos("uav.speed", self.uav.speed, 200.0)?;
-        check_pos("uav.spacing", self.uav.spacing, 1e5)?;
-        check_pos("uav.extent", self.uav.extent, 1e5)?;
-        check("target.drift_speed", self.target.drift_speed, 0.0, 10.0)?;
-        check_pos("baselines.spacing", self.baselines.spacing, 1000.0)?;
-        check_pos(
+        check(
+            "uuv.pitch_limit",
+            self.uuv.pitch_limit,
+            positive(PI / 2.0 - 0.01),
+        )?;
+        check(
+            "uuv.substeps",
+            self.uuv.substeps as f64,
+            Interval::closed(1.0, 100.0),
+        )?;
+        check("sonar.range", self.sonar.range, positive(10_000.0))?;
+        check("sonar.half_azimuth", self.sonar.half_azimuth, positive(PI))?;
+        check(
+            "sonar.half_elevation",
+            self.sonar.half_elevation,
+            positive(PI / 2.0),
+        )?;
+        check(
+            "sonar.offset",
+            self.sonar.offset,
+            Interval::closed(-10.0, 10.0),
+        )?;
+        check(
+            "sonar.noise_scale",
+            self.sonar.noise_scale,
+            Interval::closed(0.0, 10.0),
+        )?;
+        check("usv.max_speed", self.usv.max_speed, positive(100.0))?;
+        check("usv.max_accel", self.usv.max_accel, positive(100.0))?;
+        check("usv.max_yaw_rate", self.usv.max_yaw_rate, positive(10.0))?;
+        check("usv.d_max", self.usv.d_max, positive(1e5))?;
+        check("uav.altitude", self.uav.altitude, positive(1e4))?;
+        check("uav.speed", self.uav.speed, positive(200.0))?;
+        check("uav.spacing", self.uav.spacing, positive(1e5))?;
+        check("uav.extent", self.uav.extent, positive(1e5))?;
+        check(
+            "target.drift_speed",
+            self.target.drift_speed,
+            Interval::closed(0.0, 10.0),
+        )?;
+        check(
+            "baselines.spacing",
+            self.baselines.spacing,
+            positive(1000.0),
+        )?;
+        check(
             "baselines.dense_spacing",
             self.baselines.dense_spacing,
-            1000.0,
+            positive(1000.0),
         )?;
         for k in 0..3 {
             check(
                 &format!("baselines.start_heights[{k}]"),
                 self.baselines.start_heights[k],
-                -self.region.uuv_box[2],
-                0.0,
+                Interval::closed(-self.region.uuv_box[2], 0.0),
             )?;
         }
         self.links.validate().map_err(|e| Bad {
