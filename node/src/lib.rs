@@ -17,6 +17,7 @@
 
 pub mod acl;
 pub mod agent;
+pub mod checks;
 pub mod drops;
 pub mod hcc;
 pub mod inbox;
