@@ -368,3 +368,31 @@ fn training_with_an_unknown_link_preset_is_a_usage_error() {
     ]);
     assert_usage_error(&out, &["nowhere.toml"]);
 }
+
+/// `hhma run` keeps its processes' logs off the terminal: one file each under
+/// OUT/logs/, named in one line; the summary stays on stdout.
+#[test]
+fn run_writes_each_process_log_to_its_own_file() {
+    let d = scratch("run-logs");
+    let out = hhma(&[
+        "run",
+        "--planner",
+        "parallel",
+        "--max-time",
+        "20",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    let err = String::from_utf8_lossy(&out.stderr);
+    let logs = d.join("logs");
+    assert_eq!(err.matches(logs.to_str().unwrap()).count(), 1, "{err}");
+    assert!(
+        !err.contains("INFO"),
+        "a process logged to the terminal: {err}"
+    );
+    for name in ["sim", "uav", "f0-usv", "f0-uuv1", "f0-uuv2", "f0-uuv3"] {
+        assert!(logs.join(format!("{name}.log")).is_file(), "{name}.log");
+    }
+    assert!(String::from_utf8_lossy(&out.stdout).contains("digest:"));
+}

@@ -1,6 +1,7 @@
 //! `hhma eval`: many seeded episodes per planner on all cores, the Table II
 //! comparison, eval.csv and eval.json.
 
+use crate::args::{motion_name, EpisodeArgs};
 use crate::paper;
 use crate::stats::PlannerStats;
 use anyhow::{Context, Result};
@@ -12,7 +13,67 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    setup: EpisodeArgs,
+    /// `all` or a comma-separated list of planners.
+    #[arg(long, default_value = "all")]
+    planner: String,
+    #[arg(long, default_value_t = 1000)]
+    episodes: u64,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Print the summary JSON as the last line.
+    #[arg(long)]
+    json: bool,
+    /// Output directory for eval.csv and eval.json.
+    #[arg(long, default_value = "out/eval")]
+    out: PathBuf,
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let sc = a.setup.load()?;
+    let planners = a.setup.planners(&a.planner)?;
+    hhma_node::checks::episodes(a.episodes)?;
+    let seed = a.setup.seed(&sc);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.threads.unwrap_or(0))
+        .build()?;
+    eprintln!(
+        "hhma eval: {} planner(s) × {} episodes, seeds {}..{}, motion {}, max time {} s, {} threads",
+        planners.len(),
+        a.episodes,
+        seed,
+        seed + a.episodes - 1,
+        motion_name(&sc),
+        sc.mission.max_time,
+        pool.current_num_threads()
+    );
+    let started = std::time::Instant::now();
+    let results = pool.install(|| run_all(&sc, &planners, a.episodes, seed))?;
+    let stats = summarise(&planners, &results);
+    let has = |k: PlannerKind| planners.iter().any(|(p, _)| *p == k);
+    let reference = [PlannerKind::Rl, PlannerKind::Oracle]
+        .into_iter()
+        .find(|&k| has(k))
+        .unwrap_or(planners[0].0)
+        .name();
+    println!("{}", table(&stats, reference, motion_name(&sc)));
+    let json = write_outputs(&a.out, &results, &stats)?;
+    eprintln!(
+        "wrote {0}/eval.csv and {0}/eval.json in {1:.1} s wall time",
+        a.out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    if a.json {
+        println!("{json}");
+    }
+    Ok(())
+}
 
 /// Every episode of every planner, in (planner, episode) order whatever the
 /// thread count — so the outputs are bit-identical across thread counts.
@@ -54,24 +115,8 @@ pub fn run_all(
     out
 }
 
-/// Loads every policy file that `planners` will use once, so a missing or
-/// mismatched file is reported before any episode runs.
-pub fn check_policies(planners: &[(PlannerKind, PolicyFiles)]) -> Result<(), PolicyError> {
-    use hhma_agents::policy::Role;
-    for (planner, policies) in planners {
-        if policies.moving.is_some() {
-            policies.load(Role::Moving)?;
-        }
-        if planner.needs_policies() {
-            policies.load(Role::Estimating)?;
-            policies.load(Role::Planning)?;
-        }
-    }
-    Ok(())
-}
-
 /// Per-planner statistics in the order the planners were asked for.
-pub fn summarise(
+fn summarise(
     planners: &[(PlannerKind, PolicyFiles)],
     results: &[EpisodeResult],
 ) -> Vec<PlannerStats> {
@@ -87,13 +132,13 @@ pub fn summarise(
 
 /// The eval.json document.
 #[derive(Serialize)]
-pub struct EvalJson<'a> {
-    pub planners: &'a [PlannerStats],
+struct EvalJson<'a> {
+    planners: &'a [PlannerStats],
 }
 
 /// The Markdown comparison: the paper's Table II beside ours, each relative to its
 /// own reference row (the paper's: its RL method; ours: `reference`).
-pub fn table(stats: &[PlannerStats], reference: &str, motion: &str) -> String {
+fn table(stats: &[PlannerStats], reference: &str, motion: &str) -> String {
     let ours_ref = stats.iter().find(|s| s.planner == reference);
     let mut t = String::new();
     let _ = writeln!(
@@ -147,11 +192,7 @@ fn fmt2(x: f64) -> String {
 }
 
 /// Writes eval.csv (one row per episode) and eval.json into `dir`.
-pub fn write_outputs(
-    dir: &Path,
-    results: &[EpisodeResult],
-    stats: &[PlannerStats],
-) -> Result<String> {
+fn write_outputs(dir: &Path, results: &[EpisodeResult], stats: &[PlannerStats]) -> Result<String> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let n_uuv = results.first().map_or(0, |r| r.uuv_distances.len());
     let mut csv = String::from("seed,planner,success,time_s");

@@ -1,30 +1,70 @@
 //! `hhma sweep`: one numeric scenario key over a list of values, every planner at
 //! every value, with 95 % confidence intervals — the link-degradation experiments.
 
-use crate::eval;
+use crate::args::EpisodeArgs;
+use crate::cmd::eval::run_all;
 use crate::plot::fonts;
 use crate::stats::PlannerStats;
 use anyhow::{Context, Result};
 use hhma_agents::mission::EpisodeResult;
 use hhma_agents::planner::PlannerKind;
 use hhma_agents::policy::PolicyFiles;
+use hhma_node::usage;
 use hhma_sim::config::Scenario;
 use plotters::prelude::*;
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    setup: EpisodeArgs,
+    /// Dotted numeric scenario key, e.g. `links.acoustic.loss` or `usv.d_max`.
+    #[arg(long)]
+    param: String,
+    /// Comma-separated values.
+    #[arg(long, value_delimiter = ',', required = true)]
+    values: Vec<f64>,
+    #[arg(long, default_value = "oracle")]
+    planner: String,
+    #[arg(long, default_value_t = 200)]
+    episodes: u64,
+    /// Output directory for sweep.csv and sweep.png.
+    #[arg(long, default_value = "out/sweep")]
+    out: PathBuf,
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let sc = a.setup.load()?;
+    let planners = a.setup.planners(&a.planner)?;
+    let seed = a.setup.seed(&sc);
+    let cells = cells(
+        &sc,
+        &a.setup.config,
+        &a.param,
+        &a.values,
+        &planners,
+        a.episodes,
+        seed,
+    )?;
+    println!("{}", table(&a.param, &cells));
+    write_outputs(&a.out, &a.param, &cells)?;
+    eprintln!("wrote {0}/sweep.csv and {0}/sweep.png", a.out.display());
+    Ok(())
+}
 
 /// One (value, planner) cell of a sweep.
-pub struct Cell {
-    pub value: f64,
-    pub stats: PlannerStats,
+struct Cell {
+    value: f64,
+    stats: PlannerStats,
     /// Wilson 95 % interval of the success rate.
-    pub success_ci: (f64, f64),
+    success_ci: (f64, f64),
     /// Normal 95 % half-width of the mean search time of the successes.
-    pub time_ci: Option<f64>,
+    time_ci: Option<f64>,
 }
 
 /// Wilson score interval at 95 % for k successes out of n.
-pub fn wilson(k: usize, n: usize) -> (f64, f64) {
+fn wilson(k: usize, n: usize) -> (f64, f64) {
     if n == 0 {
         return (0.0, 1.0);
     }
@@ -48,7 +88,7 @@ fn time_half_width(eps: &[&EpisodeResult]) -> Option<f64> {
 }
 
 /// Runs the sweep: for each value, the scenario with `key` set to it.
-pub fn run(
+fn cells(
     sc: &Scenario,
     file: &Path,
     key: &str,
@@ -62,11 +102,11 @@ pub fn run(
         .iter()
         .map(|&v| sc.with_number(key, v, file))
         .collect::<Result<_, _>>()
-        .map_err(crate::usage)?;
+        .map_err(usage)?;
     let mut cells = Vec::new();
     for (v, s) in values.iter().zip(&scenarios) {
         eprintln!("{key} = {v}");
-        let results = eval::run_all(s, planners, episodes, seed)?;
+        let results = run_all(s, planners, episodes, seed)?;
         for (p, _) in planners {
             let eps: Vec<&EpisodeResult> =
                 results.iter().filter(|r| r.planner == p.name()).collect();
@@ -84,7 +124,7 @@ pub fn run(
 }
 
 /// The Markdown table of a sweep.
-pub fn table(key: &str, cells: &[Cell]) -> String {
+fn table(key: &str, cells: &[Cell]) -> String {
     let mut t = format!("| {key} | planner | success (%) | 95 % CI | mean time (s) | ± 95 % | frames sent | dropped |\n");
     t.push_str("|---:|---|---:|---|---:|---:|---:|---:|\n");
     for c in cells {
@@ -108,7 +148,7 @@ pub fn table(key: &str, cells: &[Cell]) -> String {
 }
 
 /// Writes sweep.csv and sweep.png into `dir`.
-pub fn write_outputs(dir: &Path, key: &str, cells: &[Cell]) -> Result<()> {
+fn write_outputs(dir: &Path, key: &str, cells: &[Cell]) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut csv = String::from(
         "value,planner,episodes,success_rate,success_lo95,success_hi95,mean_success_time_s,time_halfwidth95_s,frames_sent,frames_delivered,frames_dropped\n",

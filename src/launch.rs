@@ -1,8 +1,8 @@
-//! `hhma run`: the rehearsal — the sim and one process per vehicle on loopback,
-//! talking only through Zenoh — or, with `--in-process`, the same episodes without
-//! Zenoh. Both print the same summary and end with the same JSON.
+//! What `hhma run` and `hhma bench` launch: the rehearsal — the sim and one
+//! process per vehicle on loopback, talking only through Zenoh — or the same
+//! episodes in this process. Both give the same summary, which ends `--json`.
 
-use crate::usage;
+use crate::children::{free_port, sibling, Logs, Proc};
 use anyhow::{Context, Result};
 use hhma_agents::mission::{run_episode, EpisodeResult, EpisodeSpec, Ocean};
 use hhma_agents::planner::PlannerKind;
@@ -16,7 +16,7 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader, IsTerminal, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
@@ -58,7 +58,18 @@ pub struct RunPlan<'a> {
     pub clock: ClockMode,
     pub speed: f64,
     pub tick_timeout: f64,
+    /// Where the scenario file, the process logs and the plot go.
     pub out: &'a Path,
+    /// The processes' logs on this terminal instead of `out/logs/`.
+    pub verbose: bool,
+}
+
+impl RunPlan<'_> {
+    /// Bad values, before anything starts: the checks `hhma-sim` makes of the
+    /// same flags.
+    pub fn check(&self) -> Result<()> {
+        hhma_node::checks::run_flags(self.episodes, self.speed, self.tick_timeout)
+    }
 }
 
 fn clock_name(c: ClockMode) -> &'static str {
@@ -103,56 +114,6 @@ pub fn in_process(plan: &RunPlan) -> Result<RunSummary> {
     })
 }
 
-/// A free TCP port on loopback (bound, read, released: the sim binds it next).
-fn free_port() -> Result<u16> {
-    let l =
-        std::net::TcpListener::bind("127.0.0.1:0").context("finding a free port on 127.0.0.1")?;
-    Ok(l.local_addr()?.port())
-}
-
-/// A sibling binary of this executable (cargo puts all of a workspace's
-/// binaries in one directory).
-fn sibling(name: &str) -> Result<PathBuf> {
-    let me = std::env::current_exe().context("locating the hhma executable")?;
-    let p = me.with_file_name(name);
-    if !p.is_file() {
-        anyhow::bail!(
-            "{} not found next to {} (build every binary: cargo build --workspace)",
-            p.display(),
-            me.display()
-        );
-    }
-    Ok(p)
-}
-
-struct Proc {
-    name: String,
-    child: Child,
-}
-
-fn terminate(p: &mut Proc) {
-    let pid = p.child.id() as libc::pid_t;
-    // SAFETY: kill(2) on the pid of a child we own and have not reaped.
-    unsafe {
-        libc::kill(pid, libc::SIGTERM);
-    }
-}
-
-/// Waits up to `grace` for `p` to exit, then kills it; returns its exit status.
-fn reap(p: &mut Proc, grace: Duration) -> Option<std::process::ExitStatus> {
-    let until = Instant::now() + grace;
-    loop {
-        match p.child.try_wait() {
-            Ok(Some(s)) => return Some(s),
-            Ok(None) if Instant::now() < until => std::thread::sleep(Duration::from_millis(20)),
-            _ => {
-                let _ = p.child.kill();
-                return p.child.wait().ok();
-            }
-        }
-    }
-}
-
 /// Prints a one-line status, overwriting the previous one on a terminal.
 fn status_line(text: &str) {
     let mut err = std::io::stderr().lock();
@@ -187,7 +148,7 @@ pub fn zenoh(plan: &RunPlan) -> Result<RunSummary> {
     .vehicles()
     .to_vec();
     let sim_bin = sibling("hhma-sim")?;
-    let agent_bins: Vec<(VehicleId, PathBuf)> = ids
+    let agent_bins: Vec<(VehicleId, &str, PathBuf)> = ids
         .iter()
         .map(|&v| {
             let name = match v {
@@ -195,12 +156,13 @@ pub fn zenoh(plan: &RunPlan) -> Result<RunSummary> {
                 VehicleId::Usv { .. } => "hhma-usv",
                 VehicleId::Uuv { .. } => "hhma-uuv",
             };
-            sibling(name).map(|p| (v, p))
+            sibling(name).map(|p| (v, name, p))
         })
         .collect::<Result<_>>()?;
-    let mut sim = Proc {
-        name: "hhma-sim".into(),
-        child: Command::new(&sim_bin)
+    let logs = Logs::new(plan.out, plan.verbose)?;
+    let mut sim = Proc::spawn(
+        "hhma-sim".into(),
+        Command::new(&sim_bin)
             .args(["--config", &scenario_arg, "--planner", plan.planner.name()])
             .args([
                 "--seed",
@@ -216,11 +178,10 @@ pub fn zenoh(plan: &RunPlan) -> Result<RunSummary> {
                 "--speed",
                 &plan.speed.to_string(),
             ])
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .spawn()
-            .with_context(|| format!("starting {}", sim_bin.display()))?,
-    };
+            .stdout(Stdio::piped()),
+        &logs,
+        "sim",
+    )?;
     let (tx, lines) = mpsc::channel::<Result<SimLine, String>>();
     let stdout = sim.child.stdout.take().context("the sim's stdout")?;
     std::thread::spawn(move || {
@@ -239,8 +200,8 @@ pub fn zenoh(plan: &RunPlan) -> Result<RunSummary> {
             Ok(Ok(_)) => {}
             Ok(Err(e)) => anyhow::bail!("hhma-sim printed a line that is not a SimLine: {e}"),
             Err(_) => {
-                terminate(&mut sim);
-                let status = reap(&mut sim, Duration::from_secs(5));
+                sim.terminate();
+                let status = sim.reap(Duration::from_secs(5));
                 anyhow::bail!(
                     "hhma-sim did not become ready on {endpoint} (exit status {status:?})"
                 );
@@ -248,11 +209,10 @@ pub fn zenoh(plan: &RunPlan) -> Result<RunSummary> {
         }
     }
     let mut agents = Vec::new();
-    for (v, bin) in &agent_bins {
+    for (v, name, bin) in &agent_bins {
         let mut cmd = Command::new(bin);
         cmd.args(["--id", &v.to_string(), "--config", &scenario_arg])
             .args(["--run", &run, "--connect", &endpoint])
-            .stdin(Stdio::null())
             .stdout(Stdio::null());
         match v {
             VehicleId::Usv { .. } => {
@@ -264,22 +224,14 @@ pub fn zenoh(plan: &RunPlan) -> Result<RunSummary> {
             }
             VehicleId::Uav => {}
         }
-        let child = cmd
-            .spawn()
-            .with_context(|| format!("starting {}", bin.display()));
-        match child {
-            Ok(child) => agents.push(Proc {
-                name: format!(
-                    "{} {v}",
-                    bin.file_name()
-                        .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
-                ),
-                child,
-            }),
+        // `f0/uuv1` logs to f0-uuv1.log.
+        let log = v.to_string().replace('/', "-");
+        match Proc::spawn(format!("{name} {v}"), &mut cmd, &logs, &log) {
+            Ok(agent) => agents.push(agent),
             Err(e) => {
                 for a in agents.iter_mut().chain(std::iter::once(&mut sim)) {
-                    terminate(a);
-                    reap(a, Duration::from_secs(5));
+                    a.terminate();
+                    a.reap(Duration::from_secs(5));
                 }
                 return Err(e);
             }
@@ -312,13 +264,13 @@ pub fn zenoh(plan: &RunPlan) -> Result<RunSummary> {
             }
         }
     }
-    let sim_status = reap(&mut sim, Duration::from_secs(10));
+    let sim_status = sim.reap(Duration::from_secs(10));
     for a in agents.iter_mut() {
-        terminate(a);
+        a.terminate();
     }
     for a in agents.iter_mut() {
         let already = died.iter().any(|d| d.starts_with(&a.name));
-        match reap(a, Duration::from_secs(10)) {
+        match a.reap(Duration::from_secs(10)) {
             Some(s) if s.success() || already => {}
             s => died.push(format!("{} failed at shutdown ({s:?})", a.name)),
         }
@@ -349,26 +301,4 @@ fn into_run_episode(ep: SimEpisode) -> RunEpisode {
         ticks_per_s: ep.ticks_per_s,
         realtime: ep.realtime,
     }
-}
-
-/// Bad `hhma run` values, before anything starts.
-pub fn check(plan: &RunPlan, in_process: bool) -> Result<()> {
-    let (episodes, tick_timeout, speed) = (plan.episodes, plan.tick_timeout, plan.speed);
-    if in_process && plan.clock == ClockMode::Realtime {
-        return Err(usage(
-            "--in-process runs lockstep only: drop --clock realtime",
-        ));
-    }
-    if !(speed.is_finite() && speed > 0.0) {
-        return Err(usage(format!("--speed {speed}: expected a factor > 0")));
-    }
-    if episodes == 0 {
-        return Err(usage("--episodes must be at least 1"));
-    }
-    if !(tick_timeout.is_finite() && tick_timeout > 0.0) {
-        return Err(usage(format!(
-            "--tick-timeout {tick_timeout}: expected seconds > 0"
-        )));
-    }
-    Ok(())
 }

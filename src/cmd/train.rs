@@ -1,10 +1,10 @@
 //! `hhma train moving|search`: the offline trainers of hhma-train behind the
 //! launcher, with the scenario, link preset, preset, seed and resume options.
 
-use crate::usage;
 use anyhow::Result;
-use clap::{Args, ValueEnum};
+use clap::ValueEnum;
 use hhma_links::LinkConfig;
+use hhma_node::usage;
 use hhma_sim::config::Scenario;
 use hhma_train::moving::{MovingTrainConfig, Preset};
 use hhma_train::{moving, search, RunOptions};
@@ -26,8 +26,8 @@ pub enum PresetArg {
     Default,
 }
 
-#[derive(Args)]
-pub struct TrainArgs {
+#[derive(clap::Args)]
+pub struct Args {
     what: What,
     /// Scenario file: UUV bounds, sonar, regions, links.
     #[arg(long, default_value = "configs/paper.toml")]
@@ -73,7 +73,7 @@ fn link_preset(name: &str) -> Result<LinkConfig> {
     LinkConfig::from_toml_file(&file).map_err(usage)
 }
 
-pub fn run(a: TrainArgs) -> Result<()> {
+pub fn run(a: Args) -> Result<()> {
     let mut sc = Scenario::from_file(&a.config).map_err(usage)?;
     if let Some(name) = &a.links {
         sc.links = link_preset(name)?;

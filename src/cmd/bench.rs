@@ -1,0 +1,132 @@
+//! `hhma bench`: lockstep throughput over Zenoh beside the in-process loop, then
+//! real-time pacing (tick jitter, emulated-frame-delay error), as Markdown tables
+//! of medians over the episodes.
+
+use crate::args::planner;
+use crate::launch::{self, RunPlan};
+use anyhow::{Context, Result};
+use hhma_links::stats::quantile;
+use hhma_node::policies::PolicyArgs;
+use hhma_node::sim::{ClockMode, RealtimeStats};
+use hhma_node::usage;
+use hhma_sim::config::Scenario;
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    policies: PolicyArgs,
+    /// Scenario files (comma-separated).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "configs/paper.toml,configs/two-formations.toml"
+    )]
+    configs: Vec<PathBuf>,
+    #[arg(long, default_value = "parallel")]
+    planner: String,
+    /// Episodes per scenario (the median is over these).
+    #[arg(long, default_value_t = 5)]
+    episodes: u64,
+    /// Episode length in simulated seconds (= ticks at dt 1 s).
+    #[arg(long, default_value_t = 1000.0)]
+    max_time: f64,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Real-time runs: simulated seconds per wall second.
+    #[arg(long, default_value_t = 20.0)]
+    speed: f64,
+    /// Real-time runs: episode length in simulated seconds.
+    #[arg(long, default_value_t = 100.0)]
+    realtime_time: f64,
+    /// Real-time episodes per scenario (0: skip the real-time table).
+    #[arg(long, default_value_t = 1)]
+    realtime_episodes: u64,
+    /// Scratch directory for the processes' scenario files and logs.
+    #[arg(long, default_value = "out/bench")]
+    out: PathBuf,
+}
+
+/// The median by the nearest-rank rule (the lower middle of an even count), NaN for none.
+fn median(mut v: Vec<f64>) -> f64 {
+    quantile(&mut v, 0.5).unwrap_or(f64::NAN)
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let (planner, policies) = planner(&a.planner, &a.policies)?;
+    let plan = |sc: &Scenario, clock, episodes, speed| -> Result<_> {
+        // A closure cannot return a borrow of its argument: build and run here.
+        let plan = RunPlan {
+            scenario: sc,
+            planner,
+            policies: &policies,
+            seed: a.seed,
+            episodes,
+            clock,
+            speed,
+            tick_timeout: 10.0,
+            out: &a.out,
+            verbose: false,
+        };
+        plan.check()?;
+        let z = launch::zenoh(&plan)?;
+        if !z.died.is_empty() {
+            anyhow::bail!("{}", z.died.join("; "));
+        }
+        let i = (clock == ClockMode::Lockstep)
+            .then(|| launch::in_process(&plan))
+            .transpose()?;
+        Ok((z, i))
+    };
+    println!("| scenario | vehicles | ticks/episode | lockstep over Zenoh (median ticks/s) | in-process (median ticks/s) |");
+    println!("|---|---|---|---|---|");
+    for cfg in &a.configs {
+        let sc = scenario(cfg, a.max_time)?;
+        let (z, i) = plan(&sc, ClockMode::Lockstep, a.episodes, 1.0)
+            .with_context(|| cfg.display().to_string())?;
+        let i = i.expect("lockstep runs in process too");
+        let ticks = median(z.episodes.iter().map(|e| e.result.ticks as f64).collect());
+        println!(
+            "| {} | {} | {ticks:.0} | {:.0} | {:.0} |",
+            cfg.display(),
+            1 + sc.formations.len() * 4,
+            median(z.episodes.iter().map(|e| e.ticks_per_s).collect()),
+            median(i.episodes.iter().map(|e| e.ticks_per_s).collect()),
+        );
+    }
+    if a.realtime_episodes == 0 {
+        return Ok(());
+    }
+    println!();
+    println!("| scenario | speed | ticks | tick jitter p50 (ms) | tick jitter p99 (ms) | frame delay error p99 (ms) | frames |");
+    println!("|---|---|---|---|---|---|---|");
+    for cfg in &a.configs {
+        let sc = scenario(cfg, a.realtime_time)?;
+        let (z, _) = plan(&sc, ClockMode::Realtime, a.realtime_episodes, a.speed)
+            .with_context(|| cfg.display().to_string())?;
+        let rt: Vec<_> = z
+            .episodes
+            .iter()
+            .filter_map(|e| e.realtime.as_ref())
+            .collect();
+        let m = |f: fn(&RealtimeStats) -> f64| median(rt.iter().map(|r| f(r)).collect());
+        println!(
+            "| {} | {}× | {:.0} | {:.2} | {:.2} | {:.2} | {:.0} |",
+            cfg.display(),
+            a.speed,
+            median(z.episodes.iter().map(|e| e.result.ticks as f64).collect()),
+            m(|r| r.tick_jitter_ms_p50),
+            m(|r| r.tick_jitter_ms_p99),
+            m(|r| r.frame_delay_error_ms_p99),
+            m(|r| r.frames as f64),
+        );
+    }
+    Ok(())
+}
+
+/// A scenario file with its episode length set.
+fn scenario(cfg: &Path, max_time: f64) -> Result<Scenario> {
+    Scenario::from_file(cfg)
+        .and_then(|sc| sc.with_number("mission.max_time", max_time, Path::new("--max-time")))
+        .map_err(usage)
+}

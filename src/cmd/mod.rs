@@ -1,0 +1,10 @@
+//! One module per subcommand, each with its `Args` and its `run`.
+
+pub mod bench;
+pub mod episode;
+pub mod eval;
+pub mod hcc;
+pub mod inspect;
+pub mod run;
+pub mod sweep;
+pub mod train;
