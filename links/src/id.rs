@@ -45,6 +45,17 @@ impl fmt::Display for VehicleId {
 #[error("'{0}' is not a vehicle id (expected 'uav', 'f<k>/usv' or 'f<k>/uuv<i>')")]
 pub struct IdParseError(pub String);
 
+/// A number as [`VehicleId`]'s `Display` writes it: decimal digits only, no
+/// sign and no leading zero, so every id has exactly one spelling (`f01/usv`
+/// on a key must not reach `f1/usv`'s computer).
+fn canonical_u8(s: &str) -> Option<u8> {
+    let digits = !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    if !digits || (s.len() > 1 && s.starts_with('0')) {
+        return None;
+    }
+    s.parse().ok()
+}
+
 impl FromStr for VehicleId {
     type Err = IdParseError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
@@ -53,16 +64,16 @@ impl FromStr for VehicleId {
             return Ok(VehicleId::Uav);
         }
         let (form, rest) = s.split_once('/').ok_or_else(bad)?;
-        let f: u8 = form
+        let f = form
             .strip_prefix('f')
-            .and_then(|n| n.parse().ok())
+            .and_then(canonical_u8)
             .ok_or_else(bad)?;
         if rest == "usv" {
             return Ok(VehicleId::Usv { f });
         }
-        let i: u8 = rest
+        let i = rest
             .strip_prefix("uuv")
-            .and_then(|n| n.parse().ok())
+            .and_then(canonical_u8)
             .filter(|&i| i >= 1)
             .ok_or_else(bad)?;
         Ok(VehicleId::Uuv { f, i })
@@ -83,7 +94,8 @@ mod tests {
             assert_eq!(id.to_string().parse::<VehicleId>().unwrap(), id);
         }
         for bad in [
-            "", "uav2", "f/usv", "f0/uuv0", "f0/uuv", "g0/usv", "f0/ship",
+            "", "uav2", "f/usv", "f0/uuv0", "f0/uuv", "g0/usv", "f0/ship", "f01/usv", "f+1/usv",
+            "f0/uuv01", "f0/uuv+1", "f256/usv",
         ] {
             assert!(bad.parse::<VehicleId>().is_err(), "{bad}");
         }
