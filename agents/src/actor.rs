@@ -53,7 +53,7 @@ impl Guard {
             Err(why) => {
                 self.fallbacks += 1;
                 let n = self.fallbacks;
-                if n <= LOG_FIRST || n % LOG_EVERY == 0 {
+                if n <= LOG_FIRST || n.is_multiple_of(LOG_EVERY) {
                     tracing::warn!(role = %self.role, fallbacks = n, "policy action replaced by the safe default: {why}");
                 }
                 None

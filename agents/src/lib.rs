@@ -3,6 +3,8 @@
 //! them against the simulated world.
 
 pub mod actor;
+pub mod check;
+pub mod computer;
 pub mod control;
 pub mod mission;
 pub mod outbox;

@@ -11,21 +11,23 @@
 //! bookkeeping) is [`Ocean`], shared with the Zenoh sim node, so the distributed
 //! rehearsal runs the very same code and reproduces this loop bit for bit.
 
+use crate::computer::VehicleComputer;
 use crate::control::{GeometricController, MovingController, PolicyController};
-use crate::outbox::{link_between, Outbox};
+use crate::outbox::link_between;
 use crate::planner::{Planner, PlannerKind};
 use crate::policy::{PolicyError, PolicyFiles, Role};
 use crate::uav::UavComputer;
 use crate::usv::UsvComputer;
 use crate::uuv::UuvComputer;
+use hhma_links::emulator::Fate;
 use hhma_links::emulator::LinkReport;
 use hhma_links::msg::{Command, LinkMsg};
-use hhma_links::wire::{self, Body, Envelope};
+use hhma_links::wire;
 use hhma_links::{Frame, FrameEmulator, VehicleId};
 use hhma_sim::config::Scenario;
-use hhma_sim::world::{Found, Sensing, Snapshot, Starts, World, UUVS_PER_FORMATION};
+use hhma_sim::world::{uuv_index, Found, Sensing, Snapshot, Starts, World, UUVS_PER_FORMATION};
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 /// What to run.
 #[derive(Clone, Debug)]
@@ -54,8 +56,6 @@ pub struct EpisodeResult {
     pub uuv_distances: Vec<f64>,
     /// Per link ("acoustic", "rf") frame counters.
     pub links: BTreeMap<String, LinkReport>,
-    /// Link frames that arrived but could not be decoded.
-    pub undecodable: u64,
     /// BLAKE3 (hex) over every vehicle's and the target's true state at every tick:
     /// two transports ran the same episode iff their digests agree.
     pub digest: String,
@@ -75,18 +75,6 @@ pub struct EpisodeResult {
     pub estimates: Vec<Vec<[f64; 4]>>,
 }
 
-/// Decodes a frame's link message; a frame that does not decode (or is not a link
-/// message) is counted by the caller, never fatal.
-fn decode(bytes: &[u8]) -> Option<LinkMsg> {
-    match wire::decode(bytes) {
-        Ok(Envelope {
-            body: Body::Link(msg),
-            ..
-        }) => Some(msg),
-        _ => None,
-    }
-}
-
 /// One link frame handed to its receiver this tick.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Delivered {
@@ -95,7 +83,8 @@ pub struct Delivered {
     pub dst: VehicleId,
     /// The encoded envelope as the sender produced it (the Zenoh sim forwards it).
     pub payload: Vec<u8>,
-    /// Its decoded message (the in-process loop hands it to the computer).
+    /// Its message, as submitted (the in-process loop hands it to the computer;
+    /// it equals the payload's decoding, which nobody needs to redo).
     pub msg: LinkMsg,
     /// Emulated arrival time (s): a real-time node publishes it then.
     pub at: f64,
@@ -113,7 +102,9 @@ pub struct Ocean {
     spec_seed: u64,
     planner: String,
     record: bool,
-    undecodable: u64,
+    /// The message of every frame in flight, by its emulator submit order.
+    in_flight: HashMap<u64, LinkMsg>,
+    submitted: u64,
     trace: Vec<Snapshot>,
     detections: Vec<(f64, [f64; 3])>,
     digest: blake3::Hasher,
@@ -152,7 +143,8 @@ impl Ocean {
             spec_seed: seed,
             planner: planner.to_string(),
             record,
-            undecodable: 0,
+            in_flight: HashMap::new(),
+            submitted: 0,
             trace: Vec::new(),
             detections: Vec::new(),
             digest: blake3::Hasher::new(),
@@ -185,17 +177,16 @@ impl Ocean {
     }
 
     /// Frames due by `now`, in the emulator's order (arrival time, submit order).
-    /// Undecodable payloads are counted and withheld; sonar detections reported to
-    /// a USV are recorded for the plots.
+    /// Sonar detections reported to a USV are recorded for the plots.
     pub fn deliver(&mut self, now: f64) -> Vec<Delivered> {
         let mut out = Vec::new();
         for d in self.emu.due(now) {
-            let Some(msg) = decode(&d.frame.payload) else {
-                self.undecodable += 1;
-                continue;
-            };
+            let msg = self
+                .in_flight
+                .remove(&d.seq)
+                .expect("every queued frame's message is in flight");
             if let (VehicleId::Usv { .. }, LinkMsg::Report(r)) = (d.frame.dst, &msg) {
-                if r.kappa[0] > 0.5 {
+                if r.detected() {
                     self.detections.push((
                         now,
                         [r.kappa[1] as f64, r.kappa[2] as f64, r.kappa[3] as f64],
@@ -219,11 +210,19 @@ impl Ocean {
         self.emu.next_due()
     }
 
-    /// Submits one encoded frame from `src` to `dst` at the current time. Returns
-    /// false (and submits nothing) when no link joins the two vehicles.
-    pub fn submit(&mut self, src: VehicleId, dst: VehicleId, payload: Vec<u8>) -> bool {
+    /// Submits `msg` from `src` to `dst` at the current time, as `payload`
+    /// (its encoded envelope, whose length sets the frame time). Returns false
+    /// (and submits nothing) when no link joins the two vehicles or the
+    /// scenario lacks one of them.
+    pub fn submit(
+        &mut self,
+        src: VehicleId,
+        dst: VehicleId,
+        msg: LinkMsg,
+        payload: Vec<u8>,
+    ) -> bool {
         let now = self.world.time();
-        self.submit_at(src, dst, payload, now)
+        self.submit_at(src, dst, msg, payload, now)
     }
 
     /// [`Ocean::submit`] for a frame sent at `send_time` (s), not before the
@@ -234,21 +233,30 @@ impl Ocean {
         &mut self,
         src: VehicleId,
         dst: VehicleId,
+        msg: LinkMsg,
         payload: Vec<u8>,
         send_time: f64,
     ) -> bool {
-        let Some(link) = link_between(src, dst) else {
+        let (Some(link), Some(src_pos), Some(dst_pos)) = (
+            link_between(src, dst),
+            self.world.position(src),
+            self.world.position(dst),
+        ) else {
             return false;
         };
-        self.emu.submit(Frame {
+        let fate = self.emu.submit(Frame {
             link,
             src,
             dst,
             send_time: send_time.max(self.world.time()),
-            src_pos: self.world.position(src),
-            dst_pos: self.world.position(dst),
+            src_pos,
+            dst_pos,
             payload,
         });
+        if matches!(fate, Fate::Delivered { .. }) {
+            self.in_flight.insert(self.submitted, msg);
+        }
+        self.submitted += 1;
         true
     }
 
@@ -274,7 +282,6 @@ impl Ocean {
                 .into_iter()
                 .map(|l| (l.as_str().to_string(), stats.link(l).report()))
                 .collect(),
-            undecodable: self.undecodable,
             digest: self.digest.finalize().to_hex().to_string(),
             policy_fallbacks: 0,
             trace: self.trace,
@@ -366,6 +373,15 @@ impl Mission {
         &self.usvs[f]
     }
 
+    /// Vehicle `id`'s computer, if the scenario has that vehicle.
+    fn computer(&mut self, id: VehicleId) -> Option<&mut dyn VehicleComputer> {
+        Some(match id {
+            VehicleId::Uav => &mut self.uav,
+            VehicleId::Usv { f } => self.usvs.get_mut(f as usize)?,
+            VehicleId::Uuv { .. } => self.uuvs.get_mut(uuv_index(id)?)?,
+        })
+    }
+
     /// One tick in [`Ocean`]'s order: sense, deliver, every computer in the
     /// fixed vehicle order, submit their frames, advance. Returns `false`,
     /// without stepping, once the episode is over.
@@ -378,29 +394,23 @@ impl Mission {
         for d in self.ocean.deliver(now) {
             inbox.entry(d.dst).or_default().push((d.src, d.msg));
         }
-        let mut take = |id: VehicleId| inbox.remove(&id).unwrap_or_default();
-        let mut outboxes: Vec<(VehicleId, Outbox)> =
-            Vec::with_capacity(self.ocean.vehicles().len());
-        outboxes.push((
-            VehicleId::Uav,
-            self.uav.step(tick, &sensing.uav, &take(VehicleId::Uav)),
-        ));
-        for (f, usv) in self.usvs.iter_mut().enumerate() {
-            let id = VehicleId::Usv { f: f as u8 };
-            outboxes.push((id, usv.step(tick, &sensing.usvs[f], &take(id))));
-            self.estimates[f].push(usv.estimate());
-            for k in 0..UUVS_PER_FORMATION {
-                let n = f * UUVS_PER_FORMATION + k;
-                let u = &mut self.uuvs[n];
-                let msgs: Vec<LinkMsg> = take(u.id()).into_iter().map(|(_, m)| m).collect();
-                outboxes.push((u.id(), u.step(tick, &sensing.uuvs[n], &msgs)));
+        let ids = self.ocean.vehicles().to_vec();
+        let mut commands: Vec<Command> = Vec::with_capacity(ids.len());
+        for id in ids {
+            let (Some(sensors), Some(c)) = (sensing.of(id), self.computer(id)) else {
+                commands.push(Command::Hold);
+                continue;
+            };
+            let msgs = inbox.remove(&id).unwrap_or_default();
+            let out = c
+                .step(tick, &sensors, &msgs)
+                .expect("each vehicle's sensors are of its own kind");
+            if let (VehicleId::Usv { f }, Some(e)) = (id, c.estimate()) {
+                self.estimates[f as usize].push(e);
             }
-        }
-        let mut commands: Vec<Command> = Vec::with_capacity(outboxes.len());
-        for (src, out) in outboxes {
             for o in out.frames {
-                self.ocean
-                    .submit(src, o.dst, wire::encode_link(tick, src, &o.msg));
+                let payload = wire::encode_link(tick, id, &o.msg);
+                self.ocean.submit(id, o.dst, o.msg, payload);
             }
             commands.push(out.command);
         }

@@ -34,15 +34,19 @@ impl UavComputer {
 
     /// Queues an operator override from the HCC: the next step sends it to its
     /// formation's USV, as an RF frame like any other (the HCC has no link of
-    /// its own to the USVs). Returns false, queueing nothing, for a formation
+    /// its own to the USVs). One override per formation waits at a time: a
+    /// newer one replaces it, so a flood of overrides costs one frame per
+    /// formation and tick. Returns false, queueing nothing, for a formation
     /// the scenario does not have.
     pub fn relay(&mut self, o: Override) -> bool {
-        if (o.formation as usize) < self.latest.len() {
-            self.relay.push(o);
-            true
-        } else {
-            false
+        if (o.formation as usize) >= self.latest.len() {
+            return false;
         }
+        match self.relay.iter_mut().find(|q| q.formation == o.formation) {
+            Some(queued) => *queued = o,
+            None => self.relay.push(o),
+        }
+        true
     }
 
     /// The summary for the HCC: the latest of every formation heard from.
@@ -108,7 +112,12 @@ mod tests {
             formation: 0,
             action: OverrideAction::Clear,
         };
-        assert!(uav.relay(o));
+        let first = Override {
+            formation: 0,
+            action: OverrideAction::Estimate([1.0, 2.0, -3.0, 4.0]),
+        };
+        assert!(uav.relay(first));
+        assert!(uav.relay(o), "replaces the queued one of its formation");
         assert!(!uav.relay(Override { formation: 9, ..o }));
         let out = uav.step(0, &s, &[]);
         assert_eq!(

@@ -50,6 +50,11 @@ impl UsvComputer {
         }
     }
 
+    /// The formation this USV leads.
+    pub fn formation(&self) -> u8 {
+        self.f
+    }
+
     /// Planner actions replaced by a safe default so far.
     pub fn fallbacks(&self) -> u64 {
         self.planner.fallbacks()
@@ -81,12 +86,15 @@ impl UsvComputer {
                         if self.views[i].is_none_or(|v| v.report.tick <= r.tick) {
                             self.views[i] = Some(UuvView { report: *r, age: 0 });
                         }
-                        if r.kappa[0] > 0.5 {
+                        if r.detected() {
                             detections.push([r.kappa[1], r.kappa[2], r.kappa[3]]);
                         }
                     }
                 }
-                LinkMsg::Override(o) if o.formation == self.f => self.apply_override(o.action),
+                // Only the UAV relays the operator's overrides.
+                LinkMsg::Override(o) if o.formation == self.f && *from == VehicleId::Uav => {
+                    self.apply_override(o.action)
+                }
                 _ => {}
             }
         }

@@ -120,9 +120,10 @@ impl UuvComputer {
     }
 
     /// One tick: read the inbox, pick the command, report to the USV.
-    pub fn step(&mut self, tick: u64, s: &UuvSensors, inbox: &[LinkMsg]) -> Outbox {
-        for msg in inbox {
-            if let LinkMsg::Mtp(cmd) = msg {
+    /// `inbox` holds (sender, message) pairs; only the own USV's waypoints count.
+    pub fn step(&mut self, tick: u64, s: &UuvSensors, inbox: &[(VehicleId, LinkMsg)]) -> Outbox {
+        for (from, msg) in inbox {
+            if let (true, LinkMsg::Mtp(cmd)) = (*from == self.usv, msg) {
                 self.accept(cmd);
                 self.last_heard = Some(tick);
             }
@@ -190,6 +191,8 @@ mod tests {
     use super::*;
     use hhma_sim::uuv::UuvState;
 
+    const USV: VehicleId = VehicleId::Usv { f: 0 };
+
     fn sensors_at(p: Vec3) -> UuvSensors {
         let s = UuvState::at_rest(p, 0.0);
         UuvSensors {
@@ -213,7 +216,7 @@ mod tests {
         c.step(
             0,
             &sensors_at(Vec3::new(0.0, 0.0, -20.0)),
-            &[LinkMsg::Mtp(cmd.clone())],
+            &[(USV, LinkMsg::Mtp(cmd.clone()))],
         );
         assert_eq!(
             c.queue().copied().collect::<Vec<_>>(),
@@ -223,7 +226,7 @@ mod tests {
         c.step(
             1,
             &sensors_at(Vec3::new(1.0, 1.0, -20.0)),
-            &[LinkMsg::Mtp(cmd)],
+            &[(USV, LinkMsg::Mtp(cmd))],
         );
         assert_eq!(
             c.queue().copied().collect::<Vec<_>>(),
@@ -233,10 +236,13 @@ mod tests {
         c.step(
             2,
             &sensors_at(Vec3::new(1.0, 3.0, -20.0)),
-            &[LinkMsg::Mtp(MtpCommand {
-                seq: 2,
-                waypoints: vec![a],
-            })],
+            &[(
+                USV,
+                LinkMsg::Mtp(MtpCommand {
+                    seq: 2,
+                    waypoints: vec![a],
+                }),
+            )],
         );
         assert_eq!(
             c.queue().copied().collect::<Vec<_>>(),
@@ -254,7 +260,7 @@ mod tests {
             seq: 0,
             waypoints: vec![[150.0, 150.0, -50.0]],
         };
-        let out = c.step(0, &s, &[LinkMsg::Mtp(far)]);
+        let out = c.step(0, &s, &[(USV, LinkMsg::Mtp(far.clone()))]);
         assert!(
             matches!(out.command, Command::UuvAccel(a) if a[0] > 0.0),
             "drives towards the MTP"
@@ -266,5 +272,22 @@ mod tests {
             "holds after 60 s of silence"
         );
         assert!(matches!(out.frames[0].msg, LinkMsg::Report(r) if r.tick == 61));
+    }
+
+    #[test]
+    fn waypoints_count_only_from_the_own_usv() {
+        let sc = Scenario::default();
+        let mut c = UuvComputer::new(VehicleId::Uuv { f: 0, i: 2 }, &sc, None);
+        let s = sensors_at(Vec3::new(50.0, 50.0, -50.0));
+        let far = MtpCommand {
+            seq: 0,
+            waypoints: vec![[150.0, 150.0, -50.0]],
+        };
+        for stranger in [VehicleId::Uav, VehicleId::Usv { f: 1 }] {
+            c.step(0, &s, &[(stranger, LinkMsg::Mtp(far.clone()))]);
+            assert_eq!(c.queue().count(), 0, "from {stranger}");
+        }
+        c.step(1, &s, &[(USV, LinkMsg::Mtp(far))]);
+        assert_eq!(c.queue().count(), 1);
     }
 }

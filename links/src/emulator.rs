@@ -99,6 +99,9 @@ pub enum Fate {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Delivery {
     pub frame: Frame,
+    /// The frame's place in submit order (0 for the first frame submitted):
+    /// the submitter's handle on what it attached to the frame.
+    pub seq: u64,
     /// Arrival sim time (s); `at ≥ frame.send_time`.
     pub at: f64,
 }
@@ -378,6 +381,7 @@ impl FrameEmulator {
             let Reverse(p) = self.queue.pop().expect("peeked");
             out.push(Delivery {
                 frame: p.frame,
+                seq: p.seq,
                 at: p.at,
             });
         }

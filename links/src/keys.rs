@@ -6,7 +6,8 @@
 //!
 //! | key                         | direction                                    |
 //! |-----------------------------|----------------------------------------------|
-//! | `clock`                     | sim → all                                    |
+//! | `<vehicle>/hello`           | agent → sim: the handshake that binds the id |
+//! | `<vehicle>/welcome`         | sim → agent: the handshake's answer          |
 //! | `<vehicle>/sensors`         | sim → that vehicle's computer                |
 //! | `<vehicle>/actuators`       | computer → sim                               |
 //! | `<vehicle>/alive`           | liveliness token of the computer             |
@@ -72,6 +73,11 @@ impl Run {
         format!("{}/**/actuators", self.prefix())
     }
 
+    /// `hhma/<run>/**/hello`: every agent's handshake (the sim subscribes).
+    pub fn hello_all(&self) -> String {
+        format!("{}/**/hello", self.prefix())
+    }
+
     /// `hhma/<run>/**/alive`: liveliness of every vehicle computer.
     pub fn alive_all(&self) -> String {
         format!("{}/**/alive", self.prefix())
@@ -92,7 +98,10 @@ impl fmt::Display for Run {
 /// One concrete key of the scheme.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Key {
-    Clock,
+    /// An agent's handshake: it names the process and its scenario.
+    Hello(VehicleId),
+    /// The sim's answer to a [`Key::Hello`]: accepted or refused, and why.
+    Welcome(VehicleId),
     Sensors(VehicleId),
     Actuators(VehicleId),
     /// Liveliness token of a vehicle computer.
@@ -138,7 +147,8 @@ impl Key {
     pub fn to_keyexpr(&self, run: &Run) -> String {
         let p = run.prefix();
         match self {
-            Key::Clock => format!("{p}/clock"),
+            Key::Hello(v) => format!("{p}/{v}/hello"),
+            Key::Welcome(v) => format!("{p}/{v}/welcome"),
             Key::Sensors(v) => format!("{p}/{v}/sensors"),
             Key::Actuators(v) => format!("{p}/{v}/actuators"),
             Key::Alive(v) => format!("{p}/{v}/alive"),
@@ -168,7 +178,6 @@ impl Key {
                 expected: run.prefix(),
             })?;
         match rest {
-            "clock" => return Ok(Key::Clock),
             "hcc/summary" => return Ok(Key::HccSummary),
             "hcc/override" => return Ok(Key::HccOverride),
             "sim/alive" => return Ok(Key::SimAlive),
@@ -195,6 +204,8 @@ impl Key {
             "sensors" => Key::Sensors,
             "actuators" => Key::Actuators,
             "alive" => Key::Alive,
+            "hello" => Key::Hello,
+            "welcome" => Key::Welcome,
             _ => return Err(unknown()),
         };
         Ok(make(vehicle(id)?))
@@ -214,13 +225,14 @@ mod tests {
     fn key() -> impl Strategy<Value = Key> {
         let link = prop_oneof![Just(Link::Acoustic), Just(Link::Rf)];
         prop_oneof![
-            Just(Key::Clock),
             Just(Key::HccSummary),
             Just(Key::HccOverride),
             Just(Key::SimAlive),
             vehicle().prop_map(Key::Sensors),
             vehicle().prop_map(Key::Actuators),
             vehicle().prop_map(Key::Alive),
+            vehicle().prop_map(Key::Hello),
+            vehicle().prop_map(Key::Welcome),
             (link.clone(), vehicle()).prop_map(|(link, src)| Key::LinkTx { link, src }),
             (link, vehicle()).prop_map(|(link, dst)| Key::LinkRx { link, dst }),
         ]
@@ -240,11 +252,12 @@ mod tests {
     }
 
     #[test]
-    fn keys_are_spelled_as_the_design_says() {
+    fn keys_are_spelled_as_documented() {
         let r = run();
         let uuv = VehicleId::Uuv { f: 0, i: 1 };
         let cases = [
-            (Key::Clock, "hhma/r7/clock"),
+            (Key::Hello(uuv), "hhma/r7/f0/uuv1/hello"),
+            (Key::Welcome(VehicleId::Uav), "hhma/r7/uav/welcome"),
             (Key::Sensors(uuv), "hhma/r7/f0/uuv1/sensors"),
             (Key::Actuators(VehicleId::Uav), "hhma/r7/uav/actuators"),
             (Key::Alive(VehicleId::Usv { f: 2 }), "hhma/r7/f2/usv/alive"),

@@ -47,6 +47,39 @@ pub struct UavSensors {
     pub heading: f64,
 }
 
+/// One vehicle's sensor reading for a tick, whatever the vehicle: what every
+/// [vehicle computer](../../hhma_agents/computer/index.html) steps on.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Sensors {
+    Uuv(UuvSensors),
+    Usv(UsvSensors),
+    Uav(UavSensors),
+}
+
+impl From<Sensors> for crate::wire::Body {
+    fn from(s: Sensors) -> Self {
+        use crate::wire::Body;
+        match s {
+            Sensors::Uuv(s) => Body::UuvSensors(s),
+            Sensors::Usv(s) => Body::UsvSensors(s),
+            Sensors::Uav(s) => Body::UavSensors(s),
+        }
+    }
+}
+
+impl crate::wire::Body {
+    /// The body's sensor reading, if it is one.
+    pub fn sensors(&self) -> Option<Sensors> {
+        use crate::wire::Body;
+        match self {
+            Body::UuvSensors(s) => Some(Sensors::Uuv(*s)),
+            Body::UsvSensors(s) => Some(Sensors::Usv(*s)),
+            Body::UavSensors(s) => Some(Sensors::Uav(*s)),
+            _ => None,
+        }
+    }
+}
+
 /// One vehicle computer's command for the tick, tagged with the tick it answers and
 /// the number of link frames the computer sent in that tick (lockstep bookkeeping).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -100,6 +133,21 @@ pub struct UuvReport {
     pub pose: [f32; 5],
     pub vel: [f32; 5],
     pub kappa: [f32; 4],
+}
+
+impl UuvReport {
+    /// Whether the report carries a sonar detection (β = 1): the one place
+    /// the detection flag is read.
+    pub fn detected(&self) -> bool {
+        self.kappa[0] > 0.5
+    }
+}
+
+impl UuvSensors {
+    /// Whether the sonar detected the target this tick (β = 1).
+    pub fn detected(&self) -> bool {
+        self.kappa[0] > 0.5
+    }
 }
 
 /// USV → UUV: the moving target point (MTP) and up to three more waypoints after

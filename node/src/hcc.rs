@@ -274,7 +274,8 @@ pub async fn run(args: HccArgs) -> Result<()> {
             }
             m = rx.recv() => {
                 let Some(Incoming::Sample { key, payload, .. }) = m else { continue };
-                let Some((_, env)) = inbox::open(&run, &mut drops, &key, &payload) else {
+                let max = hhma_agents::check::MAX_FRAME_BYTES * 16;
+                let Some((_, env)) = hhma_rehearsal::intake::open(&run, &mut drops, &key, &payload, max) else {
                     continue;
                 };
                 let Body::Link(LinkMsg::Hcc(sum)) = env.body else {

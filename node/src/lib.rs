@@ -1,31 +1,34 @@
-//! hhma-node: the Zenoh side of the rehearsal (design.md "Zenoh").
+//! hhma-node: the Zenoh side of the rehearsal
+//! (docs/architecture.md#the-rehearsal-over-zenoh).
 //!
-//! The sans-IO pieces stay where they are — [`hhma_agents::mission::Ocean`] owns the
-//! world and the frame emulator, the vehicle computers live in `hhma-agents` — and
-//! this crate only moves their inputs and outputs over Zenoh key expressions:
+//! The protocol lives in `hhma-rehearsal` as sans-IO cores ([`SimCore`],
+//! [`AgentCore`]); this crate is the tokio/Zenoh shell that moves their inputs
+//! and outputs over Zenoh key expressions:
 //!
-//! * [`sim`]: the `hhma-sim` node (router by default), publishing the clock, each
-//!   vehicle's sensors and the emulated link deliveries, collecting actuators and
-//!   transmitted frames, under a `lockstep` or `realtime` clock;
-//! * [`agent`]: the `hhma-uuv`, `hhma-usv` and `hhma-uav` adapters around the
-//!   vehicle computers;
-//! * [`session`], [`tags`], [`inbox`], [`drops`]: the shared plumbing (session
-//!   configuration, per-message attachments, sample intake, counted drops).
+//! * [`sim`]: the `hhma-sim` node (router by default) around a [`SimCore`],
+//!   under a `lockstep` or `realtime` clock;
+//! * [`agent`]: the `hhma-uuv`, `hhma-usv` and `hhma-uav` processes around an
+//!   [`AgentCore`];
+//! * [`session`], [`inbox`], [`acl`]: the shared plumbing (session
+//!   configuration, sample intake, access control).
+//!
+//! [`SimCore`]: hhma_rehearsal::sim::SimCore
+//! [`AgentCore`]: hhma_rehearsal::agent::AgentCore
 //!
 //! No IO crate reaches into `hhma-sim`, `hhma-agents` or `hhma-links`: training and
 //! evaluation build without Zenoh.
 
 pub mod acl;
+// The cores' drop counters and tags, where the CLI has always found them.
+pub use hhma_rehearsal::{drops, tags};
 pub mod agent;
 pub mod checks;
-pub mod drops;
 pub mod hcc;
 pub mod inbox;
 pub mod policies;
 pub mod session;
 pub mod signal;
 pub mod sim;
-pub mod tags;
 
 /// Bad usage or configuration: binaries exit with code 2 and one line.
 #[derive(Debug, thiserror::Error)]

@@ -42,6 +42,32 @@ fn endpoint_list(endpoint: &str) -> Result<String> {
     Ok(serde_json::to_string(&[endpoint])?)
 }
 
+/// Largest message a node accepts from a link (docs/architecture.md#trust-boundary):
+/// the largest the rehearsal sends is a UAV's HCC summary, a few kB; Zenoh's
+/// default (1 GiB) would let one peer make a node buffer anything.
+pub const MAX_MESSAGE_BYTES: usize = 64 * 1024;
+
+/// How long a blocking publication may wait for a congested link before
+/// Zenoh closes that link (µs). The control path (sensors, frames, actuators)
+/// is lossless and blocks; a peer that stops reading — a stalled recorder, a
+/// hung agent — is cut off after this instead of stalling lockstep for
+/// Zenoh's default 5 s, and reconnects when it reads again.
+pub const BLOCK_BEFORE_CLOSE_US: u64 = 500_000;
+
+/// The limits every node applies, on top of a `--zenoh-config` file too.
+fn limits(cfg: &mut Config) -> Result<()> {
+    insert(
+        cfg,
+        "transport/link/rx/max_message_size",
+        &MAX_MESSAGE_BYTES.to_string(),
+    )?;
+    insert(
+        cfg,
+        "transport/link/tx/queue/congestion_control/block/wait_before_close",
+        &BLOCK_BEFORE_CLOSE_US.to_string(),
+    )
+}
+
 /// The session configuration of a node.
 ///
 /// `mode` applies when no file is given. `listen` is set for a router; clients get
@@ -77,6 +103,7 @@ pub fn config(args: &ZenohArgs, mode: WhatAmI, listen: Option<&str>) -> Result<C
             c
         }
     };
+    limits(&mut cfg)?;
     if let Some(ep) = &args.connect {
         insert(&mut cfg, "connect/endpoints", &endpoint_list(ep)?)?;
     }

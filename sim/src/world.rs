@@ -13,7 +13,7 @@ use crate::target::Target;
 use crate::uav::UavState;
 use crate::usv::{formation_point, UsvState, Vec2};
 use crate::uuv::UuvState;
-use hhma_links::msg::{Command, UavSensors, UsvSensors, UuvSensors};
+use hhma_links::msg::{Command, Sensors, UavSensors, UsvSensors, UuvSensors};
 use hhma_links::VehicleId;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -39,6 +39,17 @@ pub struct Found {
     pub uuv: VehicleId,
 }
 
+/// Position of UUV `id` in the formation-major UUV lists ([`Sensing::uuvs`],
+/// snapshots, controllers), or `None` when `id` is not a UUV.
+pub fn uuv_index(id: VehicleId) -> Option<usize> {
+    match id {
+        VehicleId::Uuv { f, i } if (1..=UUVS_PER_FORMATION as u8).contains(&i) => {
+            Some(f as usize * UUVS_PER_FORMATION + i as usize - 1)
+        }
+        _ => None,
+    }
+}
+
 /// Everything every vehicle senses at one tick, in [`World::vehicles`] order within
 /// each kind.
 #[derive(Clone, Debug, PartialEq)]
@@ -46,6 +57,17 @@ pub struct Sensing {
     pub uav: UavSensors,
     pub usvs: Vec<UsvSensors>,
     pub uuvs: Vec<UuvSensors>,
+}
+
+impl Sensing {
+    /// What vehicle `v` senses; `None` for a vehicle the scenario does not have.
+    pub fn of(&self, v: VehicleId) -> Option<Sensors> {
+        Some(match v {
+            VehicleId::Uav => Sensors::Uav(self.uav),
+            VehicleId::Usv { f } => Sensors::Usv(*self.usvs.get(f as usize)?),
+            VehicleId::Uuv { .. } => Sensors::Uuv(*self.uuvs.get(uuv_index(v)?)?),
+        })
+    }
 }
 
 /// A snapshot of all true states, recorded per tick for plots and digests.
@@ -189,19 +211,19 @@ impl World {
         self.found.is_some() || self.time() >= self.cfg.mission.max_time
     }
 
-    /// True earth-frame position of any vehicle (the link emulator range-gates with it).
-    pub fn position(&self, id: VehicleId) -> [f64; 3] {
+    /// True earth-frame position of any vehicle (the link emulator range-gates
+    /// with it); `None` for an id the scenario does not have (ids come from the
+    /// wire: a lookup must never panic).
+    pub fn position(&self, id: VehicleId) -> Option<[f64; 3]> {
         match id {
-            VehicleId::Uav => self.uav.pos,
+            VehicleId::Uav => Some(self.uav.pos),
             VehicleId::Usv { f } => {
-                let p = self.usvs[f as usize].1.pose;
-                [p[0], p[1], 0.0]
+                let p = self.usvs.get(f as usize)?.1.pose;
+                Some([p[0], p[1], 0.0])
             }
-            VehicleId::Uuv { f, i } => {
-                let p = self.uuvs[f as usize * UUVS_PER_FORMATION + i as usize - 1]
-                    .state
-                    .pose;
-                [p[0], p[1], p[2]]
+            VehicleId::Uuv { .. } => {
+                let p = self.uuvs.get(uuv_index(id)?)?.state.pose;
+                Some([p[0], p[1], p[2]])
             }
         }
     }

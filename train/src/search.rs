@@ -989,7 +989,7 @@ pub fn train(
         }
         progress(&s);
         history.push(s);
-        if cfg.checkpoint_every > 0 && iteration % cfg.checkpoint_every == 0 {
+        if cfg.checkpoint_every > 0 && iteration.is_multiple_of(cfg.checkpoint_every) {
             save(&est, &plan, &envs, steps, &history)?;
         }
     }

@@ -96,7 +96,7 @@ impl RlPlanner {
     /// The estimating observation (31): per UUV ε (5) and κ (4), then O^E(t−1), r^E(t−1).
     pub fn estimating_obs(&self, uuvs: &[Option<UuvView>], previous: [f64; 4]) -> Vec<f32> {
         self.observation(Role::Estimating, uuvs, previous, |r| {
-            if r.kappa[0] > 0.5 {
+            if r.detected() {
                 let [x, y, z] = self.local(&r.kappa[1..]);
                 [r.kappa[0], x, y, z]
             } else {

@@ -81,7 +81,7 @@ impl MlpPolicy {
     pub fn forward(&self, obs: &[f32]) -> Vec<f32> {
         let obs_dim = self.role.obs_dim();
         assert!(
-            obs.len() % obs_dim == 0,
+            obs.len().is_multiple_of(obs_dim),
             "{} floats are not whole rows of {obs_dim}",
             obs.len()
         );

@@ -1,12 +1,16 @@
-//! Attachments: the few routing facts that ride beside a message's envelope.
+//! Attachments and handshake messages: the few routing facts that ride beside a
+//! message's envelope, and the hello / welcome exchange that binds a vehicle id
+//! to one agent process.
 //!
 //! The envelope bytes of a link frame are exactly what the in-process loop hands
 //! the emulator (their length sets the frame time), so what only the Zenoh transport
 //! needs travels in the Zenoh attachment, postcard-encoded: the frame's receiver and
 //! its place in the sender's tick on `tx`; the delivery tick and order on `rx`; and
 //! on `sensors`, how many `rx` frames the vehicle must hold before it steps —
-//! Zenoh orders messages per key, not across keys (design.md "Zenoh"). Sensors,
-//! deliveries and the clock name their episode with an [`EpisodeTag`].
+//! Zenoh orders messages per key, not across keys
+//! (docs/architecture.md#the-rehearsal-over-zenoh). Sensors and deliveries name
+//! their episode with an [`EpisodeTag`]; actuators and transmitted frames name
+//! the agent process that sent them with its instance.
 
 use hhma_links::VehicleId;
 use serde::de::DeserializeOwned;
@@ -15,6 +19,8 @@ use serde::{Deserialize, Serialize};
 /// Attachment of a frame a vehicle publishes on `link/<link>/tx/<src>`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct TxTag {
+    /// The sending agent process (its [`Hello::agent`]).
+    pub agent: u64,
     pub dst: VehicleId,
     /// Position among the frames the vehicle sent this tick (0-based): the sim
     /// submits them in this order, as the in-process loop does.
@@ -53,6 +59,59 @@ pub struct SensorsTag {
     /// Lockstep: frames delivered to this vehicle for this tick; the computer steps
     /// once it holds all of them. Real time: `None`, step with what has arrived.
     pub rx_frames: Option<u32>,
+}
+
+/// Attachment of an actuators message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ActuatorsTag {
+    /// The sending agent process (its [`Hello::agent`]).
+    pub agent: u64,
+}
+
+/// Agent → sim on `<vehicle>/hello`: "this process runs that vehicle, with
+/// this scenario". Sent at start, whenever the sim's token appears, and about
+/// once a second until a [`Welcome`] answers it.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Hello {
+    /// Random per agent process start: binds the vehicle id to this process.
+    pub agent: u64,
+    /// [`scenario_hash`] of the agent's scenario file.
+    pub scenario: String,
+    /// The USV's planner (the other vehicles have none).
+    pub planner: Option<String>,
+}
+
+/// Sim → agent on `<vehicle>/welcome`: the answer to a [`Hello`].
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Welcome {
+    /// The hello's process.
+    pub agent: u64,
+    /// The sim's instance: the agent takes sensors and frames from it only.
+    pub sim: u64,
+    /// The sim's episode and tick when it answered (an agent that joins
+    /// mid-episode accepts inputs from there on).
+    pub episode: u32,
+    pub tick: u64,
+    pub verdict: Verdict,
+}
+
+/// Whether the sim binds the vehicle to the process that said hello.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Verdict {
+    Accepted,
+    /// Refused for good, and why in one line (the scenario or the planner
+    /// differs): the agent prints it and exits.
+    Mismatch(String),
+    /// Another live process holds the id: the agent retries for a while (that
+    /// process may be dying), then gives up like on a mismatch.
+    Taken(String),
+}
+
+/// A short fingerprint of a scenario (BLAKE3 over its canonical JSON, 16 hex
+/// digits): the sim and every agent must run the same one.
+pub fn scenario_hash(sc: &hhma_sim::config::Scenario) -> String {
+    let json = serde_json::to_vec(sc).expect("a scenario serialises to JSON");
+    blake3::hash(&json).to_hex()[..16].to_string()
 }
 
 /// An attachment that is missing or does not decode as the expected tag.
@@ -95,6 +154,7 @@ mod tests {
     #[test]
     fn tags_round_trip_and_junk_is_an_error() {
         let tx = TxTag {
+            agent: 5,
             dst: VehicleId::Uuv { f: 1, i: 3 },
             index: 7,
         };
