@@ -47,24 +47,19 @@ fn endpoint_list(endpoint: &str) -> Result<String> {
 /// default (1 GiB) would let one peer make a node buffer anything.
 pub const MAX_MESSAGE_BYTES: usize = 64 * 1024;
 
-/// How long a blocking publication may wait for a congested link before
-/// Zenoh closes that link (µs). The control path (sensors, frames, actuators)
-/// is lossless and blocks; a peer that stops reading — a stalled recorder, a
-/// hung agent — is cut off after this instead of stalling lockstep for
-/// Zenoh's default 5 s, and reconnects when it reads again.
-pub const BLOCK_BEFORE_CLOSE_US: u64 = 500_000;
-
-/// The limits every node applies, on top of a `--zenoh-config` file too.
+/// Caps the message sizes a node accepts, on top of a `--zenoh-config` file
+/// too.
+///
+/// The router keeps Zenoh's default `wait_before_close` (5 s): a link whose
+/// blocking queue stays full that long is closed. A shorter value (1 s, so a
+/// stalled subscriber would hold lockstep less long) made zenoh 1.10 abort
+/// the sim in its TLS transmit thread when it closed a link (seen in
+/// `tests/acl.rs`'s real-time run), so it is not set.
 fn limits(cfg: &mut Config) -> Result<()> {
     insert(
         cfg,
         "transport/link/rx/max_message_size",
         &MAX_MESSAGE_BYTES.to_string(),
-    )?;
-    insert(
-        cfg,
-        "transport/link/tx/queue/congestion_control/block/wait_before_close",
-        &BLOCK_BEFORE_CLOSE_US.to_string(),
     )
 }
 
@@ -129,10 +124,12 @@ pub async fn open(cfg: Config, what: &str) -> Result<zenoh::Session> {
         .with_context(|| format!("opening the Zenoh session of {what}"))
 }
 
-/// A lossless publisher (lockstep must not lose a message to congestion: it
-/// blocks instead). `express` messages go out at once, one per write; the
-/// others join Zenoh's batch for the session and leave with the next express
-/// message on it (or when the batch fills).
+/// A lossless publisher of the control path: it blocks on a congested link
+/// (lockstep must not lose a message; the sim waits for every reply anyway,
+/// so a queue only fills towards a peer that stopped reading, which the
+/// router cuts off after Zenoh's `wait_before_close`, 5 s). `express` messages go out
+/// at once, one per write; the others join Zenoh's batch for the session and
+/// leave with the next express message on it (or when the batch fills).
 pub async fn publisher(
     session: &zenoh::Session,
     key: String,

@@ -206,9 +206,12 @@ impl AgentCore {
         }
     }
 
-    /// The sim's token came or went. Inputs buffered for a sim that is gone
-    /// will never complete: they are dropped, and the agent says hello until
-    /// a sim (the same or a restarted one) welcomes it again.
+    /// The sim's token came or went. When it comes the agent says hello (to
+    /// a restarted sim, or after a reconnection); when it goes the agent keeps
+    /// its binding — tokens also flap when a link reconnects — and says hello
+    /// until a sim answers again. A restarted sim has a new instance: its
+    /// sensors are refused until its welcome rebinds the agent, which drops
+    /// what was buffered for the old one.
     fn sim_liveliness(&mut self, alive: bool, now: Instant) {
         if alive {
             tracing::info!("{}: the sim is up", self.cfg.id);
@@ -219,8 +222,6 @@ impl AgentCore {
                 "{}: the sim is gone; waiting for it to come back",
                 self.cfg.id
             );
-            self.binding = None;
-            self.pending.clear();
             self.hello_due = Some(now + HELLO_EVERY);
         }
     }

@@ -340,10 +340,12 @@ impl SimCore {
                     tracing::info!("{v} is alive");
                     self.roster.live.insert(v);
                 } else {
+                    // Not waited for until its token is back. The binding stays:
+                    // a token also flaps when a link reconnects, and a process
+                    // that is really gone falls silent, so after
+                    // TAKEOVER_SILENCE another may say hello for the id.
                     tracing::warn!("{v} lost its liveliness token");
                     self.roster.live.remove(&v);
-                    // The process is gone: another may say hello for the id.
-                    self.roster.bound.remove(&v);
                 }
             }
             Ok(Key::Alive(v)) => self.drops.drop(
