@@ -11,121 +11,16 @@
 
 mod common;
 
+use common::nodes::{episode, last_json, spawn, Node, VEHICLES};
 use common::{hhma, scratch};
 use serde_json::Value;
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{mpsc, Arc};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const SIM: &str = env!("CARGO_BIN_EXE_hhma-sim");
-
-const VEHICLES: [(&str, &str); 5] = [
-    ("uav", env!("CARGO_BIN_EXE_hhma-uav")),
-    ("f0/usv", env!("CARGO_BIN_EXE_hhma-usv")),
-    ("f0/uuv1", env!("CARGO_BIN_EXE_hhma-uuv")),
-    ("f0/uuv2", env!("CARGO_BIN_EXE_hhma-uuv")),
-    ("f0/uuv3", env!("CARGO_BIN_EXE_hhma-uuv")),
-];
-
-/// The JSON on the last stdout line of a successful command.
-fn last_json(out: &Output) -> Value {
-    assert!(
-        out.status.success(),
-        "exit {:?}\nstdout: {}\nstderr: {}",
-        out.status,
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
-    serde_json::from_str(text.lines().last().expect("some output")).expect("last line is JSON")
-}
-
-/// A node process whose stdout lines arrive on a channel; killed on drop.
-struct Node {
-    child: Child,
-    lines: mpsc::Receiver<String>,
-}
-
-impl Drop for Node {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
-}
-
-fn spawn(bin: &str, args: &[&str]) -> Node {
-    let mut child = Command::new(bin)
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("node starts");
-    let stdout = child.stdout.take().unwrap();
-    let (tx, lines) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
-    Node { child, lines }
-}
-
-impl Node {
-    fn next_json(&self, timeout: Duration) -> Value {
-        let line = self
-            .lines
-            .recv_timeout(timeout)
-            .expect("a line before the timeout");
-        serde_json::from_str(&line).unwrap_or_else(|e| panic!("{e}: {line}"))
-    }
-
-    /// The episode line, skipping status lines.
-    fn episode(&self) -> Value {
-        let until = Instant::now() + Duration::from_secs(600);
-        loop {
-            let v = self.next_json(until.saturating_duration_since(Instant::now()));
-            if let Some(e) = v.get("episode") {
-                return e.clone();
-            }
-        }
-    }
-
-    /// Reads status lines until one is at tick `t` or later.
-    fn wait_tick(&self, t: u64) {
-        loop {
-            let v = self.next_json(Duration::from_secs(120));
-            let s = v
-                .get("status")
-                .unwrap_or_else(|| panic!("not a status: {v}"));
-            if s["tick"].as_u64().unwrap() >= t {
-                return;
-            }
-        }
-    }
-
-    /// SIGTERM, then the exit status.
-    fn stop(mut self) -> std::process::ExitStatus {
-        unsafe {
-            libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM);
-        }
-        let until = Instant::now() + Duration::from_secs(30);
-        loop {
-            if let Some(s) = self.child.try_wait().unwrap() {
-                return s;
-            }
-            assert!(Instant::now() < until, "{} did not stop", self.child.id());
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-}
 
 /// Every drop counter of a node's report, summed.
 fn drops(v: &Value) -> u64 {
@@ -302,9 +197,9 @@ impl Deployment {
 
 fn stop_all(agents: Vec<Node>, sim: Node) {
     for (a, (id, _)) in agents.into_iter().zip(VEHICLES) {
-        assert!(a.stop().success(), "{id}");
+        assert!(a.stop().0.success(), "{id}");
     }
-    let _ = sim.stop();
+    let _ = sim.stop().0;
 }
 
 #[test]
@@ -340,7 +235,7 @@ fn the_generated_acl_runs_a_lockstep_episode_equal_to_in_process_and_refuses_str
         "{err}"
     );
     let agents = d.agents();
-    let e = sim.episode();
+    let e = episode(&sim, Duration::from_secs(600));
     assert_eq!(e["result"]["ticks"], 200, "{e}");
     assert_eq!(drops(&e["dropped"]), 0, "{}", e["dropped"]);
     let misses: u64 = e["misses"]
@@ -459,7 +354,7 @@ fn attacked_episode(d: &Deployment, router: &str) -> (Value, Attack) {
     up.recv_timeout(Duration::from_secs(60))
         .expect("the attacker's session opens");
     let agents = d.agents();
-    let e = sim.episode();
+    let e = episode(&sim, Duration::from_secs(600));
     stop.store(true, Ordering::Relaxed);
     let a = attacker.join().unwrap();
     assert!(a.sent > 0);
@@ -569,7 +464,7 @@ fn only_the_operator_certificate_overrides() {
     let set = last_json(&d.hcc(&operator, "120", &mtp));
     assert_eq!(set["formations"][0]["overridden"], true, "{set}");
     let t1 = set["tick"].as_u64().unwrap();
-    let e = sim.episode();
+    let e = episode(&sim, Duration::from_secs(600));
     let trace = e["trace"].as_array().unwrap();
     assert!(
         trace.len() as u64 > t1 + 600,

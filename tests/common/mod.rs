@@ -1,5 +1,7 @@
 //! Helpers shared by the integration tests that drive the `hhma` binary.
 
+pub mod nodes;
+
 use std::path::PathBuf;
 use std::process::{Command, Output};
 

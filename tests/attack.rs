@@ -1,0 +1,359 @@
+//! The trust boundary with real processes (docs/architecture.md#trust-boundary):
+//! an outside Zenoh session on loopback — no certificate, as anyone on the lab
+//! network could open — publishes every attack class on the rehearsal's own
+//! keys while a lockstep episode runs. Every run must end with no process dead,
+//! each attack counted under its cause, and the digest of the clean run. (The
+//! same attacks without Zenoh, tick by tick, are rehearsal/tests/protocol.rs.)
+//! Then: a second process claiming a vehicle id is refused, and a stalled
+//! subscriber holds lockstep no longer than Zenoh takes to cut it off.
+
+mod common;
+
+use common::nodes::*;
+use common::scratch;
+use hhma_links::msg::{
+    Actuators, Command as Cmd, LinkMsg, MtpCommand, Override, OverrideAction, UuvReport, UuvSensors,
+};
+use hhma_links::wire::{self, Body, Envelope};
+use hhma_links::{Key, Link, Run, VehicleId};
+use hhma_node::tags::{self, ActuatorsTag, EpisodeTag, RxTag, SensorsTag, TxTag};
+use serde_json::Value;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+const UUV1: VehicleId = VehicleId::Uuv { f: 0, i: 1 };
+const USV: VehicleId = VehicleId::Usv { f: 0 };
+
+fn client(ep: &str) -> zenoh::Config {
+    let mut cfg = zenoh::Config::default();
+    cfg.insert_json5("mode", "\"client\"").unwrap();
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    cfg.insert_json5("connect/endpoints", &format!("[\"{ep}\"]"))
+        .unwrap();
+    cfg
+}
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+fn env(tick: u64, sender: VehicleId, body: Body) -> Vec<u8> {
+    wire::encode(&Envelope { tick, sender, body })
+}
+
+/// One round of every forged message, with the sim instance `sim` sniffed
+/// from a real sensors message: (key, payload, attachment).
+fn forgeries(run: &Run, sim: u64) -> Vec<(String, Vec<u8>, Option<Vec<u8>>)> {
+    let report = LinkMsg::Report(UuvReport {
+        tick: 1,
+        pose: [0.0; 5],
+        vel: [0.0; 5],
+        kappa: [0.0; 4],
+    });
+    let tx = Key::LinkTx {
+        link: Link::Acoustic,
+        src: UUV1,
+    }
+    .to_keyexpr(run);
+    let episode = |episode| EpisodeTag { sim, episode };
+    let sensors = Body::UuvSensors(UuvSensors {
+        pose: [0.0; 5],
+        vel: [0.0; 5],
+        kappa: [0.0; 4],
+    });
+    let nan = Override {
+        formation: 0,
+        action: OverrideAction::Estimate([f32::NAN, 1.0, 1.0, 5.0]),
+    };
+    let lockout = LinkMsg::Mtp(MtpCommand {
+        seq: u32::MAX,
+        waypoints: vec![[10.0, 10.0, -10.0]],
+    });
+    vec![
+        // A frame to a vehicle the scenario does not have: once crashed the sim.
+        (
+            tx.clone(),
+            env(1, UUV1, Body::Link(report)),
+            Some(tags::encode(&TxTag {
+                agent: 1,
+                dst: VehicleId::Uuv { f: 0, i: 4 },
+                index: 0,
+            })),
+        ),
+        // Actuators of uuv1 from a process the sim never bound.
+        (
+            Key::Actuators(UUV1).to_keyexpr(run),
+            env(
+                1,
+                UUV1,
+                Body::Actuators(Actuators {
+                    tick: 1,
+                    frames_sent: 0,
+                    command: Cmd::UuvAccel([1.0; 5]),
+                    policy_fallbacks: 0,
+                }),
+            ),
+            Some(tags::encode(&ActuatorsTag { agent: 1 })),
+        ),
+        // Waypoints straight onto uuv1's rx key, seq u32::MAX.
+        (
+            Key::LinkRx {
+                link: Link::Acoustic,
+                dst: UUV1,
+            }
+            .to_keyexpr(run),
+            env(3, USV, Body::Link(lockout)),
+            Some(tags::encode(&RxTag {
+                episode: episode(0),
+                tick: 4,
+                index: 0,
+            })),
+        ),
+        // A NaN operator override.
+        (
+            Key::HccOverride.to_keyexpr(run),
+            env(0, VehicleId::Uav, Body::Link(LinkMsg::Override(nan))),
+            None,
+        ),
+        // Sensors claiming episode u32::MAX, and tick u64::MAX.
+        (
+            Key::Sensors(UUV1).to_keyexpr(run),
+            env(5, UUV1, sensors.clone()),
+            Some(tags::encode(&SensorsTag {
+                episode: episode(u32::MAX),
+                rx_frames: Some(0),
+            })),
+        ),
+        (
+            Key::Sensors(UUV1).to_keyexpr(run),
+            env(u64::MAX, UUV1, sensors),
+            Some(tags::encode(&SensorsTag {
+                episode: episode(0),
+                rx_frames: Some(0),
+            })),
+        ),
+        // Larger than any frame (10 kB).
+        (tx, vec![0x48; 10_000], None),
+    ]
+}
+
+/// Publishes [`forgeries`] every 10 ms until `stop`, then a 20 k flood; how
+/// many messages it sent.
+fn attack(ep: &str, run: &Run, stop: &AtomicBool) -> u64 {
+    runtime().block_on(async {
+        let s = zenoh::open(client(ep)).await.unwrap();
+        let sniff = s
+            .declare_subscriber(Key::Sensors(UUV1).to_keyexpr(run))
+            .await
+            .unwrap();
+        let sample = loop {
+            if stop.load(Ordering::Relaxed) {
+                return 0;
+            }
+            let next = tokio::time::timeout(Duration::from_millis(100), sniff.recv_async());
+            if let Ok(Ok(sample)) = next.await {
+                break sample;
+            }
+        };
+        let tag: SensorsTag = tags::decode(
+            sample.attachment().map(|a| a.to_bytes()).as_deref(),
+            "SensorsTag",
+        )
+        .unwrap();
+        let mut sent = 0u64;
+        while !stop.load(Ordering::Relaxed) {
+            for (key, payload, attachment) in forgeries(run, tag.episode.sim) {
+                let put = s.put(&key, payload);
+                match attachment {
+                    Some(a) => put.attachment(a).await.unwrap(),
+                    None => put.await.unwrap(),
+                }
+                sent += 1;
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        s.close().await.unwrap();
+        sent
+    })
+}
+
+fn counted(v: &Value, cause: &str) -> u64 {
+    v[cause]
+        .as_u64()
+        .unwrap_or_else(|| panic!("no {cause} in {v}"))
+}
+
+#[test]
+#[ignore = "open (issue 10): under this traffic the sim process exits within a second, with no message and no core dump; run with --ignored to reproduce"]
+fn every_attack_class_is_counted_and_leaves_the_episode_unchanged() {
+    let d = scratch("attack");
+    // Unfindable (success within 1 nm), so the episode runs its full time.
+    let cfg = scenario(
+        &d,
+        &[
+            ("mission.max_time", 4000.0),
+            ("mission.success_distance", 1e-9),
+        ],
+    );
+    let (run, ep) = ("attack", free_endpoint());
+    let sim = sim(&cfg, run, &ep, &["--status-every", "0"]);
+    let agents: Vec<Node> = VEHICLES
+        .iter()
+        .map(|(id, bin)| agent(id, bin, &cfg, run, &ep))
+        .collect();
+    let stop = Arc::new(AtomicBool::new(false));
+    let attacker = {
+        let (ep, stop) = (ep.clone(), stop.clone());
+        std::thread::spawn(move || attack(&ep, &Run::new(run).unwrap(), &stop))
+    };
+    let e = episode(&sim, Duration::from_secs(600));
+    stop.store(true, Ordering::Relaxed);
+    let rounds = attacker.join().unwrap() / 7;
+    assert!(rounds > 0, "the attacker never saw a sensors message");
+    let dropped = &e["dropped"];
+    assert!(counted(dropped, "not_in_scenario") > 0, "{dropped}");
+    assert!(counted(dropped, "unbound") > 0, "{dropped}");
+    assert!(counted(dropped, "oversize") > 0, "{dropped}");
+    let mut reports = std::collections::BTreeMap::new();
+    for (node, (id, _)) in agents.into_iter().zip(VEHICLES) {
+        let (status, report) = node.stop();
+        assert!(status.success(), "{id} died: {status}");
+        reports.insert(id, report.expect("agent report")["dropped"].clone());
+    }
+    let (status, _) = sim.stop();
+    assert!(status.success(), "the sim died: {status}");
+    let uuv1 = &reports["f0/uuv1"];
+    assert!(counted(uuv1, "bad_value") > 0, "lockout waypoints: {uuv1}");
+    assert!(
+        counted(uuv1, "out_of_window") > 0,
+        "far episodes and ticks: {uuv1}"
+    );
+    assert!(
+        counted(&reports["uav"], "bad_value") > 0,
+        "NaN override: {}",
+        reports["uav"]
+    );
+    assert_eq!(e["held"]["f0/uuv1"], 0);
+    assert_eq!(total_misses(&e), 0, "{e}");
+    let clean = in_process_parallel_seed_7(&cfg, &d);
+    assert_eq!(
+        e["result"]["digest"], clean["digest"],
+        "an attack changed the episode"
+    );
+}
+
+#[test]
+fn a_second_process_claiming_a_vehicle_id_is_refused_and_reported() {
+    let d = scratch("dup");
+    let cfg = scenario(
+        &d,
+        &[
+            ("mission.max_time", 300.0),
+            ("mission.success_distance", 1e-9),
+        ],
+    );
+    let (run, ep) = ("dup", free_endpoint());
+    // More episodes than the impostor's 10 s of retries can outlast; the sim
+    // is stopped once it has given up.
+    let sim = sim(
+        &cfg,
+        run,
+        &ep,
+        &["--status-every", "0", "--episodes", "100000"],
+    );
+    let agents: Vec<Node> = VEHICLES
+        .iter()
+        .map(|(id, bin)| agent(id, bin, &cfg, run, &ep))
+        .collect();
+    let first = episode(&sim, Duration::from_secs(600));
+    let started = Instant::now();
+    let mut impostor = agent("f0/uuv1", env!("CARGO_BIN_EXE_hhma-uuv"), &cfg, run, &ep);
+    let status = loop {
+        let e = episode(&sim, Duration::from_secs(600));
+        assert_eq!(total_misses(&e), 0, "the real uuv1 kept its id: {e}");
+        if let Some(status) = impostor.child.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(120),
+            "the impostor never gave up"
+        );
+    };
+    assert_eq!(
+        status.code(),
+        Some(2),
+        "the impostor is refused with a usage error"
+    );
+    assert!(
+        started.elapsed() >= Duration::from_secs(9),
+        "it retried for the grace period first"
+    );
+    let last = episode(&sim, Duration::from_secs(600));
+    assert!(
+        counted(&last["dropped"], "unbound") > 0,
+        "{}",
+        last["dropped"]
+    );
+    for node in agents {
+        assert!(node.stop().0.success());
+    }
+    let clean = in_process_parallel_seed_7(&cfg, &d);
+    assert_eq!(first["result"]["digest"], clean["digest"]);
+}
+
+#[test]
+#[ignore = "open (issue 10): Zenoh closes the stalled reader after 5 s, twice, and the run still misses its bound; run with --ignored to reproduce"]
+fn a_stalled_subscriber_cannot_hold_lockstep() {
+    let d = scratch("stall");
+    let cfg = scenario(
+        &d,
+        &[
+            ("mission.max_time", 2000.0),
+            ("mission.success_distance", 1e-9),
+        ],
+    );
+    let (run, ep) = ("stall", free_endpoint());
+    let sim = sim(&cfg, run, &ep, &["--status-every", "0"]);
+    let agents: Vec<Node> = VEHICLES
+        .iter()
+        .map(|(id, bin)| agent(id, bin, &cfg, run, &ep))
+        .collect();
+    // A read-only client on everything of the run that stops reading at its
+    // first sample (its callback blocks for a minute).
+    let stalled = {
+        let ep = ep.clone();
+        std::thread::spawn(move || {
+            runtime().block_on(async {
+                let s = zenoh::open(client(&ep)).await.unwrap();
+                let _sub = s
+                    .declare_subscriber(format!("hhma/{run}/**"))
+                    .callback(|_| std::thread::sleep(Duration::from_secs(60)))
+                    .await
+                    .unwrap();
+                tokio::time::sleep(Duration::from_secs(70)).await;
+            })
+        })
+    };
+    let started = Instant::now();
+    let e = episode(&sim, Duration::from_secs(300));
+    let wall = started.elapsed();
+    // 2000 ticks at ~1000+ ticks/s; a stall held to Zenoh's default would
+    // cost at least 5 s per blocked publication.
+    assert!(
+        wall < Duration::from_secs(45),
+        "lockstep was held for {wall:?}"
+    );
+    assert_eq!(total_misses(&e), 0, "{e}");
+    for node in agents {
+        assert!(node.stop().0.success());
+    }
+    assert!(sim.stop().0.success());
+    drop(stalled);
+    let clean = in_process_parallel_seed_7(&cfg, &d);
+    assert_eq!(e["result"]["digest"], clean["digest"]);
+}
