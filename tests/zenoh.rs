@@ -414,15 +414,6 @@ fn hcc(ep: &str, run: &str, args: &[&str]) -> Value {
     last_json(&hhma(&[&base[..], args].concat()))
 }
 
-/// Distance of UUV `k`'s position in trace snapshot `snap` to `p`.
-fn uuv_distance(snap: &Value, k: usize, p: [f64; 3]) -> f64 {
-    let pose = &snap["uuvs"][k]["pose"];
-    (0..3)
-        .map(|j| (pose[j].as_f64().unwrap() - p[j]).powi(2))
-        .sum::<f64>()
-        .sqrt()
-}
-
 /// `hhma hcc` prints the summaries the UAV relays, and its MTP override travels
 /// HCC → UAV → (RF, through the emulator) → USV, which sends the operator's
 /// point to the UUV instead of its sweep until `--clear`: in the episode trace

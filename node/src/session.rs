@@ -51,10 +51,8 @@ pub const MAX_MESSAGE_BYTES: usize = 64 * 1024;
 /// too.
 ///
 /// The router keeps Zenoh's default `wait_before_close` (5 s): a link whose
-/// blocking queue stays full that long is closed. A shorter value (1 s, so a
-/// stalled subscriber would hold lockstep less long) made zenoh 1.10 abort
-/// the sim in its TLS transmit thread when it closed a link (seen in
-/// `tests/acl.rs`'s real-time run), so it is not set.
+/// blocking queue stays full that long is closed, and a shorter one would
+/// also drop agents that are merely slow on a loaded machine.
 fn limits(cfg: &mut Config) -> Result<()> {
     insert(
         cfg,

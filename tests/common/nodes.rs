@@ -259,3 +259,12 @@ pub fn total_misses(e: &Value) -> u64 {
         .map(|v| v.as_u64().unwrap())
         .sum()
 }
+
+/// Distance (m) of UUV `k` in a trace snapshot from the point `p`.
+pub fn uuv_distance(snap: &Value, k: usize, p: [f64; 3]) -> f64 {
+    let pose = &snap["uuvs"][k]["pose"];
+    (0..3)
+        .map(|j| (pose[j].as_f64().unwrap() - p[j]).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
