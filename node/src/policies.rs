@@ -1,6 +1,6 @@
 //! The policy-file flags, one definition for `hhma eval/episode/sweep/run` and
 //! the agent binaries, so a file means the same thing in process and over Zenoh
-//! (design.md: policies are files with a contract).
+//! (docs/architecture.md#policy-contract: policies are files with a contract).
 
 use hhma_agents::planner::PlannerKind;
 use hhma_agents::policy::{Backend, PolicyFiles, MODELS_DIR};
