@@ -142,8 +142,11 @@ fn forgeries(run: &Run, sim: u64) -> Vec<(String, Vec<u8>, Option<Vec<u8>>)> {
     ]
 }
 
-/// Publishes [`forgeries`] every 10 ms until `stop`, then a 20 k flood; how
-/// many messages it sent.
+/// Rounds of [`forgeries`] the attacker first sends back to back (20 k messages).
+const FLOOD: u64 = 3_000;
+
+/// Publishes [`forgeries`] in a flood of [`FLOOD`] rounds, then every 10 ms
+/// until `stop`; how many messages it sent.
 fn attack(ep: &str, run: &Run, stop: &AtomicBool) -> u64 {
     runtime().block_on(async {
         let s = zenoh::open(client(ep)).await.unwrap();
@@ -160,12 +163,16 @@ fn attack(ep: &str, run: &Run, stop: &AtomicBool) -> u64 {
                 break sample;
             }
         };
+        // Undeclared at once: an undrained subscriber's queue fills and then
+        // blocks this session's receive thread, and with it `close`.
+        sniff.undeclare().await.unwrap();
         let tag: SensorsTag = tags::decode(
             sample.attachment().map(|a| a.to_bytes()).as_deref(),
             "SensorsTag",
         )
         .unwrap();
         let mut sent = 0u64;
+        let mut round = 0u64;
         while !stop.load(Ordering::Relaxed) {
             for (key, payload, attachment) in forgeries(run, tag.episode.sim) {
                 let put = s.put(&key, payload);
@@ -175,7 +182,11 @@ fn attack(ep: &str, run: &Run, stop: &AtomicBool) -> u64 {
                 }
                 sent += 1;
             }
-            tokio::time::sleep(Duration::from_millis(10)).await;
+            round += 1;
+            // The first FLOOD rounds back to back, then one every 10 ms.
+            if round >= FLOOD {
+                tokio::time::sleep(Duration::from_millis(10)).await;
+            }
         }
         s.close().await.unwrap();
         sent
@@ -189,7 +200,6 @@ fn counted(v: &Value, cause: &str) -> u64 {
 }
 
 #[test]
-#[ignore = "open (issue 10): under this traffic the sim process exits within a second, with no message and no core dump; run with --ignored to reproduce"]
 fn every_attack_class_is_counted_and_leaves_the_episode_unchanged() {
     let d = scratch("attack");
     // Unfindable (success within 1 nm), so the episode runs its full time.
@@ -227,6 +237,7 @@ fn every_attack_class_is_counted_and_leaves_the_episode_unchanged() {
     }
     let (status, _) = sim.stop();
     assert!(status.success(), "the sim died: {status}");
+    eprintln!("{rounds} rounds; sim drops: {dropped}; agent drops: {reports:?}");
     let uuv1 = &reports["f0/uuv1"];
     assert!(counted(uuv1, "bad_value") > 0, "lockout waypoints: {uuv1}");
     assert!(
