@@ -318,7 +318,6 @@ fn a_second_process_claiming_a_vehicle_id_is_refused_and_reported() {
 }
 
 #[test]
-#[ignore = "open (issue 10): Zenoh closes the stalled reader after 5 s, twice, and the run still misses its bound; run with --ignored to reproduce"]
 fn a_stalled_subscriber_cannot_hold_lockstep() {
     let d = scratch("stall");
     let cfg = scenario(

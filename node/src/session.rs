@@ -47,17 +47,26 @@ fn endpoint_list(endpoint: &str) -> Result<String> {
 /// default (1 GiB) would let one peer make a node buffer anything.
 pub const MAX_MESSAGE_BYTES: usize = 64 * 1024;
 
-/// Caps the message sizes a node accepts, on top of a `--zenoh-config` file
-/// too.
-///
-/// The router keeps Zenoh's default `wait_before_close` (5 s): a link whose
-/// blocking queue stays full that long is closed, and a shorter one would
-/// also drop agents that are merely slow on a loaded machine.
+/// How long a lossless publication may wait for a congested link before
+/// Zenoh closes that link (its `wait_before_close`; default 5 s): the bound
+/// on how long a subscriber that stopped reading can hold lockstep
+/// (docs/architecture.md#trust-boundary). A vehicle's queue never fills in
+/// normal running (a tick's traffic is a few hundred bytes and every agent
+/// reads all the time), so 1 s cuts only a reader that has stopped.
+pub const WAIT_BEFORE_CLOSE: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// Caps the message sizes a node accepts and how long it blocks on a
+/// congested link, on top of a `--zenoh-config` file too.
 fn limits(cfg: &mut Config) -> Result<()> {
     insert(
         cfg,
         "transport/link/rx/max_message_size",
         &MAX_MESSAGE_BYTES.to_string(),
+    )?;
+    insert(
+        cfg,
+        "transport/link/tx/queue/congestion_control/block/wait_before_close",
+        &WAIT_BEFORE_CLOSE.as_micros().to_string(),
     )
 }
 
@@ -125,7 +134,7 @@ pub async fn open(cfg: Config, what: &str) -> Result<zenoh::Session> {
 /// A lossless publisher of the control path: it blocks on a congested link
 /// (lockstep must not lose a message; the sim waits for every reply anyway,
 /// so a queue only fills towards a peer that stopped reading, which the
-/// router cuts off after Zenoh's `wait_before_close`, 5 s). `express` messages go out
+/// router cuts off after [`WAIT_BEFORE_CLOSE`]). `express` messages go out
 /// at once, one per write; the others join Zenoh's batch for the session and
 /// leave with the next express message on it (or when the batch fills).
 pub async fn publisher(

@@ -167,7 +167,10 @@ impl Shell {
         } else {
             WhatAmI::Router
         };
-        let cfg = session::config(&args.zenoh, mode, listen.as_deref())?;
+        let mut cfg = session::config(&args.zenoh, mode, listen.as_deref())?;
+        if !client {
+            observers_drop(&mut cfg, run)?;
+        }
         let session = session::open(cfg, "hhma-sim").await?;
         let (tx, inbox) = mpsc::unbounded_channel();
         let subs = vec![
@@ -245,6 +248,13 @@ impl Shell {
         wake
     }
 
+    /// The messages already waiting in the inbox, and no more (a flood that
+    /// keeps arriving is read after the deadline).
+    fn queued(&mut self) -> Vec<Incoming> {
+        let n = self.inbox.len();
+        (0..n).map_while(|_| self.inbox.try_recv().ok()).collect()
+    }
+
     async fn publish(&self, t: Transmit) -> Result<()> {
         let Some(p) = self.publishers.get(&t.key) else {
             // The core only writes keys of the scenario's vehicles.
@@ -255,6 +265,35 @@ impl Shell {
             .await
             .map_err(|e| anyhow::anyhow!("publishing on '{}': {e}", p.key_expr()))
     }
+}
+
+/// The router's copies of what the vehicles send the sim (actuators, link
+/// `tx` frames, hellos) drop instead of blocking when they leave it: the sim
+/// reads them inside the router, so a copy that leaves goes to an observer,
+/// and an observer that stopped reading must not hold a vehicle's link into
+/// the router (docs/architecture.md#trust-boundary). Added to any QoS rules a
+/// `--zenoh-config` file has.
+fn observers_drop(cfg: &mut zenoh::Config, run: &Run) -> Result<()> {
+    let mut rules: Vec<serde_json::Value> = cfg
+        .get_json("qos/network")
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok())
+        .unwrap_or_default();
+    rules.push(serde_json::json!({
+        "id": "hhma-observers-drop",
+        "messages": ["put"],
+        "flows": ["egress"],
+        "key_exprs": [
+            run.actuators_all(),
+            run.link_tx_all(Link::Acoustic),
+            run.link_tx_all(Link::Rf),
+            run.hello_all(),
+        ],
+        "overwrite": { "congestion_control": "drop" },
+    }));
+    let rules = serde_json::to_string(&rules)?;
+    cfg.insert_json5("qos/network", &rules)
+        .map_err(|e| anyhow::anyhow!("zenoh config key 'qos/network' = {rules}: {e}"))
 }
 
 fn secs(name: &str, v: f64) -> Result<Duration> {
@@ -331,7 +370,16 @@ pub async fn run(args: SimArgs) -> Result<()> {
         }
         match shell.wait(core.poll_timeout()).await {
             Wake::Message(m) => core.handle(m, Instant::now()),
-            Wake::Deadline => core.handle_timeout(Instant::now()),
+            Wake::Deadline => {
+                // What arrived before the deadline counts as in time, even
+                // when the loop itself was late to read it (a publication
+                // blocked behind a congested subscriber, a loaded machine).
+                let now = Instant::now();
+                for m in shell.queued() {
+                    core.handle(m, now);
+                }
+                core.handle_timeout(now);
+            }
             Wake::Stop => break Err(anyhow::anyhow!("interrupted")),
         }
     };
