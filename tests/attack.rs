@@ -18,6 +18,7 @@ use hhma_links::wire::{self, Body, Envelope};
 use hhma_links::{Key, Link, Run, VehicleId};
 use hhma_node::tags::{self, ActuatorsTag, EpisodeTag, RxTag, SensorsTag, TxTag};
 use serde_json::Value;
+use std::collections::BTreeSet;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -366,4 +367,131 @@ fn a_stalled_subscriber_cannot_hold_lockstep() {
     drop(stalled);
     let clean = in_process_parallel_seed_7(&cfg, &d);
     assert_eq!(e["result"]["digest"], clean["digest"]);
+}
+
+/// Resident set size of a process in kB (Linux `/proc`).
+fn rss_kb(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap_or(0)
+}
+
+/// A seeded stream for the soak's choices (splitmix64: no dependency).
+struct Draws(u64);
+
+impl Draws {
+    fn next(&mut self, n: u64) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        (z ^ (z >> 31)) % n
+    }
+}
+
+/// The soak (`cargo test --workspace --locked -- --ignored soak --nocapture`,
+/// a few minutes): 200 lockstep episodes while the attacker's junk runs on
+/// every key and, every 10th episode, a randomly drawn agent is SIGKILLed and
+/// restarted. Every episode must end with a line (none lost), no process but
+/// the killed ones may die, and the sim's and the survivors' RSS must stay
+/// flat between episode 20 and the end (printed).
+#[test]
+#[ignore = "a soak of a few minutes; run with --ignored"]
+fn soak_200_episodes_with_kills_and_junk_stays_flat() {
+    const EPISODES: u64 = 200;
+    let d = scratch("soak");
+    let cfg = scenario(
+        &d,
+        &[
+            ("mission.max_time", 150.0),
+            ("mission.success_distance", 1e-9),
+        ],
+    );
+    let (run, ep) = ("soak", free_endpoint());
+    let episodes = EPISODES.to_string();
+    let sim = sim(
+        &cfg,
+        run,
+        &ep,
+        &[
+            "--status-every",
+            "0",
+            "--episodes",
+            &episodes,
+            "--tick-timeout",
+            "0.5",
+        ],
+    );
+    let mut agents: Vec<Node> = VEHICLES
+        .iter()
+        .map(|(id, bin)| agent(id, bin, &cfg, run, &ep))
+        .collect();
+    let stop = Arc::new(AtomicBool::new(false));
+    let attacker = {
+        let (ep, stop) = (ep.clone(), stop.clone());
+        std::thread::spawn(move || attack(&ep, &Run::new(run).unwrap(), &stop))
+    };
+    let mut draws = Draws(7);
+    let mut killed = BTreeSet::new();
+    let rss = |agents: &[Node]| -> Vec<u64> {
+        std::iter::once(sim.child.id())
+            .chain(agents.iter().map(|a| a.child.id()))
+            .map(rss_kb)
+            .collect()
+    };
+    let mut before = Vec::new();
+    let mut held = 0;
+    for n in 1..=EPISODES {
+        let e = episode(&sim, Duration::from_secs(600));
+        // Episode i runs seed 7 + i.
+        assert_eq!(
+            e["result"]["seed"].as_u64(),
+            Some(6 + n),
+            "an episode line was lost"
+        );
+        held += e["held"]
+            .as_object()
+            .unwrap()
+            .values()
+            .map(|v| v.as_u64().unwrap())
+            .sum::<u64>();
+        if n == 20 {
+            before = rss(&agents);
+        }
+        if n % 10 == 5 && n < EPISODES - 10 {
+            let k = draws.next(VEHICLES.len() as u64) as usize;
+            let (id, bin) = VEHICLES[k];
+            agents[k].child.kill().unwrap();
+            agents[k].child.wait().unwrap();
+            killed.insert(k);
+            agents[k] = agent(id, bin, &cfg, run, &ep);
+        }
+    }
+    let after = rss(&agents);
+    stop.store(true, Ordering::Relaxed);
+    let rounds = attacker.join().unwrap() / 7;
+    eprintln!(
+        "{EPISODES} episodes, {rounds} junk rounds, restarted {:?}, {held} held ticks; \
+         RSS kB at episode 20 {before:?}, at the end {after:?} (sim, then {:?})",
+        killed.iter().map(|&k| VEHICLES[k].0).collect::<Vec<_>>(),
+        VEHICLES.iter().map(|v| v.0).collect::<Vec<_>>()
+    );
+    assert!(held > 0, "the kills never made a vehicle hold");
+    // The sim and every agent never restarted after episode 20: within 25 %.
+    for (j, (b, a)) in before.iter().zip(&after).enumerate() {
+        let restarted = j > 0 && killed.contains(&(j - 1));
+        if !restarted {
+            assert!(
+                (*a as f64) < *b as f64 * 1.25 + 2048.0,
+                "process {j} grew from {b} kB to {a} kB"
+            );
+        }
+    }
+    for node in agents {
+        assert!(node.stop().0.success());
+    }
+    assert!(sim.stop().0.success(), "the sim died");
 }

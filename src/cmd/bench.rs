@@ -42,9 +42,18 @@ pub struct Args {
     /// Real-time episodes per scenario (0: skip the real-time table).
     #[arg(long, default_value_t = 1)]
     realtime_episodes: u64,
-    /// Scratch directory for the processes' scenario files and logs.
+    /// Scratch directory for the processes' scenario files and logs; the
+    /// lockstep table's cost per tick against the number of vehicles is drawn
+    /// to OUT/scaling.png.
     #[arg(long, default_value = "out/bench")]
     out: PathBuf,
+}
+
+/// One lockstep row: the scenario's vehicle count and median ticks/s.
+struct Row {
+    vehicles: usize,
+    zenoh: f64,
+    in_process: f64,
 }
 
 /// The median by the nearest-rank rule (the lower middle of an even count), NaN for none.
@@ -78,22 +87,34 @@ pub fn run(a: Args) -> Result<()> {
             .transpose()?;
         Ok((z, i))
     };
-    println!("| scenario | vehicles | ticks/episode | lockstep over Zenoh (median ticks/s) | in-process (median ticks/s) |");
-    println!("|---|---|---|---|---|");
+    println!("| scenario | vehicles | ticks/episode | lockstep over Zenoh (median ticks/s) | in-process (median ticks/s) | ratio | µs per tick and vehicle over Zenoh |");
+    println!("|---|---|---|---|---|---|---|");
+    let mut rows = Vec::new();
     for cfg in &a.configs {
         let sc = scenario(cfg, a.max_time)?;
         let (z, i) = plan(&sc, ClockMode::Lockstep, a.episodes, 1.0)
             .with_context(|| cfg.display().to_string())?;
         let i = i.expect("lockstep runs in process too");
         let ticks = median(z.episodes.iter().map(|e| e.result.ticks as f64).collect());
+        let row = Row {
+            vehicles: 1 + sc.formations.len() * 4,
+            zenoh: median(z.episodes.iter().map(|e| e.ticks_per_s).collect()),
+            in_process: median(i.episodes.iter().map(|e| e.ticks_per_s).collect()),
+        };
         println!(
-            "| {} | {} | {ticks:.0} | {:.0} | {:.0} |",
+            "| {} | {} | {ticks:.0} | {:.0} | {:.0} | {:.1} | {:.1} |",
             cfg.display(),
-            1 + sc.formations.len() * 4,
-            median(z.episodes.iter().map(|e| e.ticks_per_s).collect()),
-            median(i.episodes.iter().map(|e| e.ticks_per_s).collect()),
+            row.vehicles,
+            row.zenoh,
+            row.in_process,
+            row.in_process / row.zenoh,
+            1e6 / row.zenoh / row.vehicles as f64,
         );
+        rows.push(row);
     }
+    let png = a.out.join("scaling.png");
+    scaling_plot(&rows, &png)?;
+    println!("\nwrote {}", png.display());
     if a.realtime_episodes == 0 {
         return Ok(());
     }
@@ -129,4 +150,74 @@ fn scenario(cfg: &Path, max_time: f64) -> Result<Scenario> {
     Scenario::from_file(cfg)
         .and_then(|sc| sc.with_number("mission.max_time", max_time, Path::new("--max-time")))
         .map_err(usage)
+}
+
+/// Wall time per tick against the number of vehicles, over Zenoh and in
+/// process, with the line a cost proportional to the vehicle count would
+/// follow from the smallest scenario: whether the per-vehicle cost grows
+/// faster than linearly is read off it.
+fn scaling_plot(rows: &[Row], file: &Path) -> Result<()> {
+    use plotters::prelude::*;
+    crate::plot::fonts();
+    let Some(first) = rows.iter().min_by_key(|r| r.vehicles) else {
+        return Ok(());
+    };
+    let us = |ticks_per_s: f64| 1e6 / ticks_per_s;
+    let x_max = rows.iter().map(|r| r.vehicles).max().unwrap_or(1) as f64 * 1.05;
+    let y_max = rows.iter().map(|r| us(r.zenoh)).fold(0.0, f64::max) * 1.15;
+    let root = BitMapBackend::new(file, (900, 600)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .margin(15)
+        .caption("lockstep: wall time per tick", ("sans-serif", 22))
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..x_max, 0.0..y_max)?;
+    chart
+        .configure_mesh()
+        .x_desc("vehicles (1 UAV + 4 per formation)")
+        .y_desc("µs per tick (median)")
+        .draw()?;
+    let linear = us(first.zenoh) / first.vehicles as f64;
+    let series: [(&str, RGBColor, Vec<(f64, f64)>); 3] = [
+        (
+            "over Zenoh",
+            RGBColor(31, 119, 180),
+            rows.iter()
+                .map(|r| (r.vehicles as f64, us(r.zenoh)))
+                .collect(),
+        ),
+        (
+            "in process",
+            RGBColor(44, 160, 44),
+            rows.iter()
+                .map(|r| (r.vehicles as f64, us(r.in_process)))
+                .collect(),
+        ),
+        (
+            "linear from the smallest (Zenoh)",
+            RGBColor(150, 150, 150),
+            vec![(0.0, 0.0), (x_max, linear * x_max)],
+        ),
+    ];
+    for (label, colour, pts) in series {
+        chart
+            .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2)))?
+            .label(label)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+            });
+        if label != "linear from the smallest (Zenoh)" {
+            chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 4, colour.filled())))?;
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
+    root.present()
+        .with_context(|| format!("writing {}", file.display()))?;
+    Ok(())
 }
