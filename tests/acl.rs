@@ -391,7 +391,7 @@ fn a_uuv_certificate_can_neither_command_nor_read_another_vehicle() {
 /// can override (no summary shows it), the operator's can, and uuv1 then goes
 /// to the operator's point.
 #[test]
-#[ignore = "open (issue 10): since the sans-IO rewrite the sim aborts in zenoh's TLS tx-0 thread (dmesg: trap invalid opcode) in about half of these real-time runs, with or without the session limits; run with --ignored to reproduce"]
+#[ignore = "upstream zenoh bug: zenoh-link-tls 1.10 reads and writes one rustls stream from two threads through an UnsafeCell (eclipse-zenoh/zenoh#2557, open), and the sim aborts in its TLS tx-0 thread (dmesg: trap invalid opcode) in about half of these real-time runs; run with --ignored to reproduce"]
 fn only_the_operator_certificate_overrides() {
     let d = Deployment::new("override", "override", |sc| {
         sc.mission.max_time = 3000.0;
