@@ -93,6 +93,9 @@ pub enum TrainError {
     /// A tensor operation failed (a bug or an out-of-memory condition).
     #[error("tensor backend: {0}")]
     Tensor(#[from] candle_core::Error),
+    /// A training environment broke an invariant of the trainer (a bug).
+    #[error("training rollout: {0}")]
+    Rollout(String),
     /// The ONNX export refused the policy.
     #[error("ONNX export: {0}")]
     Export(#[from] hhma_agents::policy::PolicyError),

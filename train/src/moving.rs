@@ -25,7 +25,7 @@
 use crate::ppo::{
     evaluate, Checkpoint, Env, EvalReport, IterStats, PpoConfig, Trainer, Transition,
 };
-use crate::report::{self, load_average, read_json, sha256_file, write_json, write_text, RunFacts};
+use crate::report::{self, read_json, sha256_file, write_json, RunClock, RunFacts, Throughput};
 use crate::{RunOptions, TrainError};
 use hhma_agents::control::{GeometricController, MovingController};
 use hhma_agents::policy::{export_onnx, MlpPolicy, Role};
@@ -37,7 +37,6 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
-use std::time::Instant;
 
 /// The moving environment's settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -354,13 +353,8 @@ pub fn train(
     opts: &RunOptions,
     progress: &mut dyn FnMut(&IterStats),
 ) -> Result<TrainReport, TrainError> {
-    let started = Instant::now();
-    let load_start = load_average();
     let out = &opts.out_dir;
-    std::fs::create_dir_all(out).map_err(|source| TrainError::Io {
-        path: out.clone(),
-        source,
-    })?;
+    let mut clock = RunClock::start(out)?;
     let (mut trainer, mut history, prior_secs) = match &opts.resume {
         Some(dir) => {
             let ck: RunCheckpoint = read_json(&dir.join(CHECKPOINT_FILE))?;
@@ -387,12 +381,13 @@ pub fn train(
             0.0,
         ),
     };
+    clock.prior_secs = prior_secs;
     let save = |trainer: &Trainer<MovingEnv>, history: &[IterStats]| -> Result<(), TrainError> {
         let ck = RunCheckpoint {
             config: cfg.clone(),
             trainer: trainer.checkpoint()?,
             history: history.to_vec(),
-            wall_secs: prior_secs + started.elapsed().as_secs_f64(),
+            wall_secs: clock.wall_secs(),
         };
         write_json(&out.join(CHECKPOINT_FILE), &ck)
     };
@@ -406,7 +401,7 @@ pub fn train(
         }
     }
     save(&trainer, &history)?;
-    let wall_secs = prior_secs + started.elapsed().as_secs_f64();
+    let wall_secs = clock.wall_secs();
 
     let policy = trainer.policy(Role::Moving)?;
     let onnx = out.join(ONNX_FILE);
@@ -427,40 +422,31 @@ pub fn train(
 
     let sum = |f: fn(&IterStats) -> f64| history.iter().map(f).sum::<f64>();
     let buffer = cfg.ppo.buffer() as f64;
+    let throughput = Throughput {
+        iterations: history.len() as u64,
+        rollout_steps: buffer,
+        update_samples: buffer * cfg.ppo.epochs as f64,
+        rollout_secs: sum(|h| h.rollout_secs),
+        update_secs: sum(|h| h.update_secs),
+    };
     let rep = TrainReport {
-        run: RunFacts {
-            command: opts.command.clone(),
-            steps: trainer.steps(),
-            iterations: history.len() as u64,
-            wall_secs,
-            rollout_steps_per_sec: buffer * history.len() as f64 / sum(|h| h.rollout_secs),
-            update_samples_per_sec: buffer * cfg.ppo.epochs as f64 * history.len() as f64
-                / sum(|h| h.update_secs),
-            load_average: [load_start, load_average()],
-            cores: std::thread::available_parallelism().map_or(0, |n| n.get()),
-            resumed_from: opts.resume.as_ref().map(|p| p.display().to_string()),
-        },
+        run: clock.facts(opts, trainer.steps(), wall_secs, throughput),
         config: cfg.clone(),
         eval,
         geometric_eval,
         onnx_file: ONNX_FILE.into(),
         onnx_sha256: sha256_file(&onnx)?,
     };
-    write_json(&out.join("card.json"), &rep)?;
-    write_text(&out.join("card.md"), &card_md(&rep))?;
-    write_text(&out.join("curves.csv"), &report::curves_csv(&history))?;
-    let pts = |f: fn(&IterStats) -> Option<f64>| -> Vec<(f64, f64)> {
-        history
-            .iter()
-            .filter_map(|h| f(h).map(|v| (h.steps as f64, v)))
-            .collect()
-    };
-    report::plot_curves(
-        &out.join("curves.png"),
+    let curve = |f: fn(&IterStats) -> Option<f64>| report::points(&history, |h| (h.steps, f(h)));
+    report::write_record(
+        out,
+        &rep,
+        &card_md(&rep),
+        &report::curves_csv(&history),
         "moving policy π^M (PPO)",
         &[
-            ("episode return", pts(|h| h.mean_return)),
-            ("reach rate", pts(|h| h.success_rate)),
+            ("episode return", curve(|h| h.mean_return)),
+            ("reach rate", curve(|h| h.success_rate)),
         ],
         None,
     )?;

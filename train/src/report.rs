@@ -3,12 +3,13 @@
 //! the progress bar.
 
 use crate::ppo::IterStats;
-use crate::TrainError;
+use crate::{RunOptions, TrainError};
 use plotters::prelude::*;
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::fmt::Write as _;
 use std::path::Path;
+use std::time::Instant;
 
 /// Font for the plots, shipped in the repository (plotters' ab_glyph backend
 /// has no system font lookup).
@@ -110,6 +111,92 @@ pub fn load_average() -> String {
     std::fs::read_to_string("/proc/loadavg")
         .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
         .unwrap_or_else(|_| "unknown".into())
+}
+
+/// A run's clock: its wall time over every resumed segment, and the machine
+/// load when this segment started.
+pub(crate) struct RunClock {
+    started: Instant,
+    load_start: String,
+    /// Wall time of the segments this run continues (0 for a fresh run).
+    pub prior_secs: f64,
+}
+
+/// What a run's throughput figures are made of.
+pub(crate) struct Throughput {
+    pub iterations: u64,
+    /// Environment steps per iteration.
+    pub rollout_steps: f64,
+    /// Samples the updates pass over per iteration (buffer · epochs, every
+    /// learner).
+    pub update_samples: f64,
+    /// Rollout seconds summed over the iterations.
+    pub rollout_secs: f64,
+    /// Update seconds summed over the iterations.
+    pub update_secs: f64,
+}
+
+impl RunClock {
+    /// Starts the clock and creates the run directory `out`.
+    pub fn start(out: &Path) -> Result<Self, TrainError> {
+        let clock = RunClock {
+            started: Instant::now(),
+            load_start: load_average(),
+            prior_secs: 0.0,
+        };
+        std::fs::create_dir_all(out).map_err(io(out))?;
+        Ok(clock)
+    }
+
+    /// Training wall time so far, over all segments.
+    pub fn wall_secs(&self) -> f64 {
+        self.prior_secs + self.started.elapsed().as_secs_f64()
+    }
+
+    /// The card's facts of a run that trained `steps` in `wall_secs`.
+    pub fn facts(&self, opts: &RunOptions, steps: u64, wall_secs: f64, t: Throughput) -> RunFacts {
+        let iterations = t.iterations as f64;
+        RunFacts {
+            command: opts.command.clone(),
+            steps,
+            iterations: t.iterations,
+            wall_secs,
+            rollout_steps_per_sec: t.rollout_steps * iterations / t.rollout_secs,
+            update_samples_per_sec: t.update_samples * iterations / t.update_secs,
+            load_average: [self.load_start.clone(), load_average()],
+            cores: std::thread::available_parallelism().map_or(0, |n| n.get()),
+            resumed_from: opts.resume.as_ref().map(|p| p.display().to_string()),
+        }
+    }
+}
+
+/// Writes what a run leaves besides its ONNX files into `out`: `card.json`
+/// (`card`), `card.md`, `curves.csv` and `curves.png` (see [`plot_curves`]).
+pub(crate) fn write_record<C: Serialize>(
+    out: &Path,
+    card: &C,
+    card_md: &str,
+    curves_csv: &str,
+    title: &str,
+    series: &[(&str, Vec<(f64, f64)>)],
+    marker: Option<(f64, &str)>,
+) -> Result<(), TrainError> {
+    write_json(&out.join("card.json"), card)?;
+    write_text(&out.join("card.md"), card_md)?;
+    write_text(&out.join("curves.csv"), curves_csv)?;
+    plot_curves(&out.join("curves.png"), title, series, marker)
+}
+
+/// The (environment steps, value) points of a curve over `history`: `at`
+/// gives an iteration's steps and its value, if any.
+pub(crate) fn points<H>(history: &[H], at: impl Fn(&H) -> (u64, Option<f64>)) -> Vec<(f64, f64)> {
+    history
+        .iter()
+        .filter_map(|h| {
+            let (steps, v) = at(h);
+            v.map(|v| (steps as f64, v))
+        })
+        .collect()
 }
 
 const CSV_HEADER: &str = "iteration,steps,episodes,mean_return,success_rate,mean_len,policy_loss,value_loss,entropy,approx_kl,rollout_secs,update_secs";

@@ -1,0 +1,324 @@
+//! One MPRL training environment: a mission whose `rl` planner acts with the
+//! learners' sampling networks and whose UUVs run π^M on ONNX Runtime, and
+//! the rollout it collects for both learners.
+
+use super::critic::CriticState;
+use super::rewards::{cover, rewards, target_in_view, COVERAGE_CELLS};
+use super::SearchTrainConfig;
+use crate::ppo::{Draw, Spread};
+use crate::TrainError;
+use hhma_agents::actor::Actor;
+use hhma_agents::control::{GeometricController, MovingController, PolicyController};
+use hhma_agents::mission::{Crew, Mission};
+use hhma_agents::planner::RlPlanner;
+use hhma_agents::policy::{MlpPolicy, Policy, Role};
+use hhma_links::rng::stream;
+use hhma_sim::config::Scenario;
+use hhma_sim::geom::Vec3;
+use hhma_sim::world::{Starts, UUVS_PER_FORMATION};
+use rand::RngCore;
+use rand_chacha::ChaCha8Rng;
+use std::sync::{Arc, Mutex, RwLock};
+
+/// A sampling network shared by every environment's sampler for one role:
+/// the learner's current actor (as its exported form) and σ.
+pub(crate) struct SamplerNet {
+    pub policy: MlpPolicy,
+    pub spread: Spread,
+}
+
+/// What a sampler did when it acted: its observation and its draw.
+struct Record {
+    obs: Vec<f32>,
+    draw: Draw,
+}
+
+/// Where a sampler leaves its records for the rollout: the mission's planner
+/// owns the sampler as an [`Actor`] that answers only the action, so this is
+/// the way back to the trainer.
+#[derive(Clone, Default)]
+struct RecordSlot(Arc<Mutex<Vec<Record>>>);
+
+impl RecordSlot {
+    fn put(&self, rec: Record) -> Result<(), String> {
+        self.0.lock().map_err(|e| e.to_string())?.push(rec);
+        Ok(())
+    }
+
+    /// The one record of the tick just stepped: the `rl` planner consults
+    /// each sampler exactly once per tick, so anything else is a bug.
+    fn take(&self, role: Role) -> Result<Record, TrainError> {
+        let mut recs = self
+            .0
+            .lock()
+            .map_err(|e| TrainError::Rollout(e.to_string()))?;
+        let n = recs.len();
+        match recs.pop() {
+            Some(rec) if n == 1 => Ok(rec),
+            _ => Err(TrainError::Rollout(format!(
+                "the {role} sampler acted {n} times in one tick, not once"
+            ))),
+        }
+    }
+}
+
+/// The training actor of one role in one environment: Gaussian around the
+/// learner's actor, squashed like the export, recording what it did.
+struct Sampler {
+    net: Arc<RwLock<SamplerNet>>,
+    noise: ChaCha8Rng,
+    slot: RecordSlot,
+}
+
+impl Actor for Sampler {
+    fn act(&mut self, obs: &[f32]) -> Result<Vec<f32>, String> {
+        let net = self.net.read().map_err(|e| e.to_string())?;
+        let mu = net.policy.pre_squash(obs);
+        let (low, high) = (&net.policy.action_low, &net.policy.action_high);
+        let draw = net.spread.draw(&mu, low, high, &mut self.noise);
+        let action = draw.action.clone();
+        self.slot.put(Record {
+            obs: obs.to_vec(),
+            draw,
+        })?;
+        Ok(action)
+    }
+}
+
+/// One ONNX Runtime session of π^M shared by an environment's three UUVs
+/// (they act one after another on the environment's thread).
+#[derive(Clone)]
+pub(crate) struct SharedPolicy(pub Arc<Mutex<Policy>>);
+
+impl Actor for SharedPolicy {
+    fn act(&mut self, obs: &[f32]) -> Result<Vec<f32>, String> {
+        let mut p = self.0.lock().map_err(|e| e.to_string())?;
+        p.act(obs)
+    }
+}
+
+/// One role's side of one environment's rollout.
+#[derive(Default)]
+pub(crate) struct Side {
+    pub obs: Vec<f32>,
+    pub z: Vec<f32>,
+    pub logp: Vec<f32>,
+    pub critic: Vec<f32>,
+    pub reward: Vec<f64>,
+    /// Rows whose episode the time limit cut, and their final critic states.
+    pub cut: Vec<usize>,
+    pub finals: Vec<f32>,
+    /// The critic state after the rollout's last step.
+    pub last: Vec<f32>,
+}
+
+impl Side {
+    fn push(&mut self, rec: Record, critic: &CriticState, reward: f64) {
+        self.obs.extend(rec.obs);
+        self.z.extend(rec.draw.z);
+        self.logp.push(rec.draw.logp);
+        self.critic.extend_from_slice(critic.as_slice());
+        self.reward.push(reward);
+    }
+
+    fn cut(&mut self, row: usize, final_state: &CriticState) {
+        self.cut.push(row);
+        self.finals.extend_from_slice(final_state.as_slice());
+    }
+}
+
+/// A finished training episode's figures.
+#[derive(Clone, Copy)]
+pub(crate) struct EpisodeEnd {
+    pub return_e: f64,
+    pub return_p: f64,
+    pub success: bool,
+    pub time: f64,
+}
+
+/// One environment's rollout: both sides, the done flags and its episodes.
+#[derive(Default)]
+pub(crate) struct EnvRollout {
+    pub e: Side,
+    pub p: Side,
+    pub done: Vec<bool>,
+    pub ends: Vec<EpisodeEnd>,
+}
+
+impl EnvRollout {
+    /// The side of `role` (estimating or planning).
+    pub fn side(&self, role: Role) -> &Side {
+        if role == Role::Estimating {
+            &self.e
+        } else {
+            &self.p
+        }
+    }
+}
+
+/// What every environment shares.
+pub(crate) struct Shared<'a> {
+    pub sc: &'a Scenario,
+    pub cfg: &'a SearchTrainConfig,
+    pub net_e: &'a Arc<RwLock<SamplerNet>>,
+    pub net_p: &'a Arc<RwLock<SamplerNet>>,
+    /// The coverage grid's cell centres.
+    pub cells: Vec<Vec3>,
+}
+
+/// One training environment: a mission with sampling actors in its `rl`
+/// planner and π^M on ONNX Runtime in its UUVs.
+pub(crate) struct SearchEnv {
+    index: u64,
+    /// The running episode's number.
+    pub episode: u64,
+    mission: Mission,
+    moving: SharedPolicy,
+    slot_e: RecordSlot,
+    slot_p: RecordSlot,
+    ret: (f64, f64),
+    /// A UUV has had the target in its sonar sector this episode.
+    seen: bool,
+    /// Target-region cells swept by a sonar this episode.
+    covered: Vec<bool>,
+}
+
+impl SearchEnv {
+    pub fn new(index: u64, episode: u64, moving: SharedPolicy, sh: &Shared) -> Self {
+        let (slot_e, slot_p) = (RecordSlot::default(), RecordSlot::default());
+        let mission = Self::mission(index, episode, &moving, &slot_e, &slot_p, sh);
+        SearchEnv {
+            index,
+            episode,
+            mission,
+            moving,
+            slot_e,
+            slot_p,
+            ret: (0.0, 0.0),
+            seen: false,
+            covered: vec![false; COVERAGE_CELLS.pow(3)],
+        }
+    }
+
+    /// Episode `episode` of environment `index`: its own world seed and noise
+    /// streams, so a run is reproducible whatever thread steps it.
+    fn mission(
+        index: u64,
+        episode: u64,
+        moving: &SharedPolicy,
+        slot_e: &RecordSlot,
+        slot_p: &RecordSlot,
+        sh: &Shared,
+    ) -> Mission {
+        let cfg = sh.cfg;
+        let key = index << 32 | episode;
+        let sampler = |net: &Arc<RwLock<SamplerNet>>, slot: &RecordSlot, name| {
+            Box::new(Sampler {
+                net: net.clone(),
+                noise: stream(cfg.seed, name, key),
+                slot: slot.clone(),
+            })
+        };
+        let origin = sh.sc.formations[0].origin;
+        let planner = RlPlanner::new(
+            sampler(sh.net_e, slot_e, "train.search.noise.estimating"),
+            sampler(sh.net_p, slot_p, "train.search.noise.planning"),
+            [origin[0], origin[1]],
+        );
+        let brake = GeometricController {
+            limits: sh.sc.uuv.clone(),
+            dt: sh.sc.mission.dt,
+        };
+        let controllers = (0..UUVS_PER_FORMATION)
+            .map(|_| {
+                let c = PolicyController::new(Box::new(moving.clone()), brake.clone());
+                Some(Box::new(c) as Box<dyn MovingController>)
+            })
+            .collect();
+        let crew = Crew {
+            planner: "rl".into(),
+            starts: Starts::Random,
+            oracle: false,
+            planners: vec![Box::new(planner)],
+            controllers,
+        };
+        let world_seed = stream(cfg.seed, "train.search.episode", key).next_u64();
+        Mission::new(sh.sc, world_seed, crew, false)
+    }
+
+    /// Steps until `len` samples are collected.
+    pub fn collect(&mut self, len: usize, sh: &Shared) -> Result<EnvRollout, TrainError> {
+        let mut r = EnvRollout::default();
+        while r.done.len() < len {
+            let before = CriticState::of(self.mission.world(), self.mission.usv(0).estimate());
+            if !self.mission.step() {
+                self.end_episode(&mut r, before, sh);
+                continue;
+            }
+            let rec_e = self.slot_e.take(Role::Estimating)?;
+            let rec_p = self.slot_p.take(Role::Planning)?;
+            let estimate = self.mission.usv(0).estimate();
+            // One snapshot of the state after the step serves every reward term.
+            let snap = self.mission.world().snapshot();
+            let sonar = &sh.sc.sonar;
+            let (r_e, mut r_p) = rewards(&sh.cfg.rewards, &snap, estimate);
+            if !self.seen && target_in_view(sonar, &snap) {
+                self.seen = true;
+                r_p += sh.cfg.rewards.first_detection_bonus;
+            }
+            if sh.cfg.rewards.coverage_bonus > 0.0 {
+                let new = cover(sonar, &snap, &sh.cells, &mut self.covered);
+                r_p += sh.cfg.rewards.coverage_bonus * new as f64 / sh.cells.len() as f64;
+            }
+            r.e.push(rec_e, &before, r_e);
+            r.p.push(rec_p, &before.with_estimate(estimate), r_p);
+            r.done.push(false);
+            self.ret.0 += r_e;
+            self.ret.1 += r_p;
+        }
+        // π^P's bootstrap state keeps O^E(t) too: O^E(t+1) is not known
+        // before π^E acts at t+1.
+        let last = CriticState::of(self.mission.world(), self.mission.usv(0).estimate());
+        r.e.last = last.as_slice().to_vec();
+        r.p.last = last.as_slice().to_vec();
+        Ok(r)
+    }
+
+    /// Closes the running episode (success: terminal with the bonus; time
+    /// limit: truncated, bootstrapped from `final_state`) and starts the next.
+    fn end_episode(&mut self, r: &mut EnvRollout, final_state: CriticState, sh: &Shared) {
+        let found = self.mission.world().found();
+        if let Some(last) = r.done.len().checked_sub(1) {
+            r.done[last] = true;
+            if found.is_some() {
+                let b = sh.cfg.rewards.found_bonus;
+                r.e.reward[last] += b;
+                r.p.reward[last] += b;
+                self.ret.0 += b;
+                self.ret.1 += b;
+            } else {
+                let est = self.mission.usv(0).estimate();
+                r.e.cut(last, &final_state);
+                r.p.cut(last, &final_state.with_estimate(est));
+            }
+        }
+        r.ends.push(EpisodeEnd {
+            return_e: self.ret.0,
+            return_p: self.ret.1,
+            success: found.is_some(),
+            time: found.map_or(self.mission.world().time(), |f| f.time),
+        });
+        self.ret = (0.0, 0.0);
+        self.seen = false;
+        self.covered.iter_mut().for_each(|c| *c = false);
+        self.episode += 1;
+        self.mission = Self::mission(
+            self.index,
+            self.episode,
+            &self.moving,
+            &self.slot_e,
+            &self.slot_p,
+            sh,
+        );
+    }
+}
