@@ -77,3 +77,33 @@ impl CriticState {
         &self.0
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_layout_tiles_the_49_inputs_and_with_estimate_writes_only_its_slot() {
+        let fields = [
+            layout::POSES,
+            layout::VELOCITIES,
+            layout::SIGNALS,
+            layout::ESTIMATE,
+            layout::TARGET,
+        ];
+        assert_eq!(fields[0].start, 0);
+        for pair in fields.windows(2) {
+            assert_eq!(pair[0].end, pair[1].start);
+        }
+        assert_eq!(CRITIC_DIM, 49);
+        let x = CriticState(vec![7.0; CRITIC_DIM]).with_estimate([1.0, 2.0, 3.0, 4.0]);
+        for (k, v) in x.as_slice().iter().enumerate() {
+            let want = if layout::ESTIMATE.contains(&k) {
+                (k - layout::ESTIMATE.start + 1) as f32
+            } else {
+                7.0
+            };
+            assert_eq!(*v, want, "field {k}");
+        }
+    }
+}

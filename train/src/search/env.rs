@@ -48,14 +48,15 @@ impl RecordSlot {
     /// The one record of the tick just stepped: the `rl` planner consults
     /// each sampler exactly once per tick, so anything else is a bug.
     fn take(&self, role: Role) -> Result<Record, TrainError> {
-        let mut recs = self
+        let mut slot = self
             .0
             .lock()
             .map_err(|e| TrainError::Rollout(e.to_string()))?;
+        let recs = std::mem::take(&mut *slot);
         let n = recs.len();
-        match recs.pop() {
-            Some(rec) if n == 1 => Ok(rec),
-            _ => Err(TrainError::Rollout(format!(
+        match <[Record; 1]>::try_from(recs) {
+            Ok([rec]) => Ok(rec),
+            Err(_) => Err(TrainError::Rollout(format!(
                 "the {role} sampler acted {n} times in one tick, not once"
             ))),
         }
@@ -320,5 +321,30 @@ impl SearchEnv {
             &self.slot_p,
             sh,
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_tick_without_exactly_one_record_is_an_error() {
+        let rec = || Record {
+            obs: vec![1.0],
+            draw: Draw {
+                action: vec![0.5],
+                z: vec![0.1],
+                logp: -1.0,
+            },
+        };
+        let slot = RecordSlot::default();
+        assert!(slot.take(Role::Planning).is_err(), "missing");
+        slot.put(rec()).unwrap();
+        assert_eq!(slot.take(Role::Planning).unwrap().obs, [1.0]);
+        slot.put(rec()).unwrap();
+        slot.put(rec()).unwrap();
+        assert!(slot.take(Role::Planning).is_err(), "two");
+        assert!(slot.take(Role::Planning).is_err(), "drained");
     }
 }
