@@ -204,19 +204,10 @@ fn counted(v: &Value, cause: &str) -> u64 {
 fn every_attack_class_is_counted_and_leaves_the_episode_unchanged() {
     let d = scratch("attack");
     // Unfindable (success within 1 nm), so the episode runs its full time.
-    let cfg = scenario(
-        &d,
-        &[
-            ("mission.max_time", 4000.0),
-            ("mission.success_distance", 1e-9),
-        ],
-    );
+    let cfg = unfindable(&d, 4000.0);
     let (run, ep) = ("attack", free_endpoint());
     let sim = sim(&cfg, run, &ep, &["--status-every", "0"]);
-    let agents: Vec<Node> = VEHICLES
-        .iter()
-        .map(|(id, bin)| agent(id, bin, &cfg, run, &ep))
-        .collect();
+    let agents = agents(&cfg, run, &ep);
     let stop = Arc::new(AtomicBool::new(false));
     let attacker = {
         let (ep, stop) = (ep.clone(), stop.clone());
@@ -262,13 +253,7 @@ fn every_attack_class_is_counted_and_leaves_the_episode_unchanged() {
 #[test]
 fn a_second_process_claiming_a_vehicle_id_is_refused_and_reported() {
     let d = scratch("dup");
-    let cfg = scenario(
-        &d,
-        &[
-            ("mission.max_time", 300.0),
-            ("mission.success_distance", 1e-9),
-        ],
-    );
+    let cfg = unfindable(&d, 300.0);
     let (run, ep) = ("dup", free_endpoint());
     // More episodes than the impostor's 10 s of retries can outlast; the sim
     // is stopped once it has given up.
@@ -278,10 +263,7 @@ fn a_second_process_claiming_a_vehicle_id_is_refused_and_reported() {
         &ep,
         &["--status-every", "0", "--episodes", "100000"],
     );
-    let agents: Vec<Node> = VEHICLES
-        .iter()
-        .map(|(id, bin)| agent(id, bin, &cfg, run, &ep))
-        .collect();
+    let agents = agents(&cfg, run, &ep);
     let first = episode(&sim, Duration::from_secs(600));
     let started = Instant::now();
     let mut impostor = agent("f0/uuv1", env!("CARGO_BIN_EXE_hhma-uuv"), &cfg, run, &ep);
@@ -321,19 +303,10 @@ fn a_second_process_claiming_a_vehicle_id_is_refused_and_reported() {
 #[test]
 fn a_stalled_subscriber_cannot_hold_lockstep() {
     let d = scratch("stall");
-    let cfg = scenario(
-        &d,
-        &[
-            ("mission.max_time", 2000.0),
-            ("mission.success_distance", 1e-9),
-        ],
-    );
+    let cfg = unfindable(&d, 2000.0);
     let (run, ep) = ("stall", free_endpoint());
     let sim = sim(&cfg, run, &ep, &["--status-every", "0"]);
-    let agents: Vec<Node> = VEHICLES
-        .iter()
-        .map(|(id, bin)| agent(id, bin, &cfg, run, &ep))
-        .collect();
+    let agents = agents(&cfg, run, &ep);
     // A read-only client on everything of the run that stops reading at its
     // first sample (its callback blocks for a minute).
     let stalled = {
@@ -403,13 +376,7 @@ impl Draws {
 fn soak_200_episodes_with_kills_and_junk_stays_flat() {
     const EPISODES: u64 = 200;
     let d = scratch("soak");
-    let cfg = scenario(
-        &d,
-        &[
-            ("mission.max_time", 150.0),
-            ("mission.success_distance", 1e-9),
-        ],
-    );
+    let cfg = unfindable(&d, 150.0);
     let (run, ep) = ("soak", free_endpoint());
     let episodes = EPISODES.to_string();
     let sim = sim(
@@ -425,10 +392,7 @@ fn soak_200_episodes_with_kills_and_junk_stays_flat() {
             "0.5",
         ],
     );
-    let mut agents: Vec<Node> = VEHICLES
-        .iter()
-        .map(|(id, bin)| agent(id, bin, &cfg, run, &ep))
-        .collect();
+    let mut agents = agents(&cfg, run, &ep);
     let stop = Arc::new(AtomicBool::new(false));
     let attacker = {
         let (ep, stop) = (ep.clone(), stop.clone());

@@ -187,10 +187,7 @@ fn junk_on_every_key_is_counted_and_changes_nothing() {
         std::thread::spawn(move || publish_junk(&ep, run, &stop))
     };
     std::thread::sleep(Duration::from_millis(500));
-    let agents: Vec<Node> = VEHICLES
-        .iter()
-        .map(|(id, bin)| agent(id, bin, &cfg, run, &ep))
-        .collect();
+    let agents = agents(&cfg, run, &ep);
     let e = episode(&sim, Duration::from_secs(600));
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let sent = junk.join().unwrap();
@@ -274,13 +271,7 @@ fn publish_junk(ep: &str, run: &str, stop: &std::sync::atomic::AtomicBool) -> u6
 fn a_killed_uuv_is_counted_missing_and_a_restarted_one_rejoins() {
     let d = scratch("kill");
     // Unfindable target (success within 1 nm), so the episode runs its full time.
-    let cfg = scenario(
-        &d,
-        &[
-            ("mission.max_time", 3000.0),
-            ("mission.success_distance", 1e-9),
-        ],
-    );
+    let cfg = unfindable(&d, 3000.0);
     let (run, ep) = ("kill", free_endpoint());
     let sim = sim(
         &cfg,
@@ -368,10 +359,7 @@ fn the_agents_wait_for_a_restarted_sim_and_complete_its_episode() {
     let cfg = scenario(&d, &[("mission.max_time", 1500.0)]);
     let (run, ep) = ("restart", free_endpoint());
     let mut first = sim(&cfg, run, &ep, &["--status-every", "0.05"]);
-    let mut agents: Vec<Node> = VEHICLES
-        .iter()
-        .map(|(id, bin)| agent(id, bin, &cfg, run, &ep))
-        .collect();
+    let mut agents = agents(&cfg, run, &ep);
     first.wait_tick(50);
     first.child.kill().unwrap();
     first.child.wait().unwrap();
@@ -445,10 +433,7 @@ fn an_hcc_override_changes_the_mtps_until_it_is_cleared() {
             "200",
         ],
     );
-    let agents: Vec<Node> = VEHICLES
-        .iter()
-        .map(|(id, bin)| agent(id, bin, &cfg, run, &ep))
-        .collect();
+    let agents = agents(&cfg, run, &ep);
     sim.wait_tick(100);
     let shown = hcc(&ep, run, &["--count", "2", "--every", "0"]);
     let f0 = &shown["formations"][0];

@@ -399,6 +399,12 @@ impl AgentCore {
         self.try_step(env.tick);
     }
 
+    /// The envelope of a frame-sized sample (a link frame or an override).
+    fn open_frame(&mut self, key: &str, payload: &[u8]) -> Option<hhma_links::wire::Envelope> {
+        let run = &self.cfg.run;
+        intake::open(run, &mut self.drops, key, payload, MAX_FRAME_BYTES).map(|(_, env)| env)
+    }
+
     fn frame(
         &mut self,
         key: &str,
@@ -406,13 +412,7 @@ impl AgentCore {
         payload: &[u8],
         attachment: Option<&[u8]>,
     ) {
-        let Some((_, env)) = intake::open(
-            &self.cfg.run,
-            &mut self.drops,
-            key,
-            payload,
-            MAX_FRAME_BYTES,
-        ) else {
+        let Some(env) = self.open_frame(key, payload) else {
             return;
         };
         let Some(tag) = intake::tag::<RxTag>(&mut self.drops, key, attachment, "RxTag") else {
@@ -461,13 +461,7 @@ impl AgentCore {
     /// An operator override from the HCC: checked against the scenario, then
     /// the UAV computer sends it on to the USV at its next step.
     fn operator(&mut self, key: &str, payload: &[u8]) {
-        let Some((_, env)) = intake::open(
-            &self.cfg.run,
-            &mut self.drops,
-            key,
-            payload,
-            MAX_FRAME_BYTES,
-        ) else {
+        let Some(env) = self.open_frame(key, payload) else {
             return;
         };
         let Body::Link(LinkMsg::Override(o)) = env.body else {

@@ -178,38 +178,37 @@ fn scaling_plot(rows: &[Row], file: &Path) -> Result<()> {
         .x_desc("vehicles (1 UAV + 4 per formation)")
         .y_desc("µs per tick (median)")
         .draw()?;
+    let legend = |colour: RGBColor| {
+        move |(x, y): (i32, i32)| {
+            PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+        }
+    };
+    let grey = RGBColor(150, 150, 150);
     let linear = us(first.zenoh) / first.vehicles as f64;
-    let series: [(&str, RGBColor, Vec<(f64, f64)>); 3] = [
-        (
-            "over Zenoh",
-            RGBColor(31, 119, 180),
-            rows.iter()
-                .map(|r| (r.vehicles as f64, us(r.zenoh)))
-                .collect(),
-        ),
-        (
-            "in process",
-            RGBColor(44, 160, 44),
-            rows.iter()
-                .map(|r| (r.vehicles as f64, us(r.in_process)))
-                .collect(),
-        ),
-        (
-            "linear from the smallest (Zenoh)",
-            RGBColor(150, 150, 150),
-            vec![(0.0, 0.0), (x_max, linear * x_max)],
-        ),
+    chart
+        .draw_series(LineSeries::new(
+            [(0.0, 0.0), (x_max, linear * x_max)],
+            grey.stroke_width(2),
+        ))?
+        .label("linear from the smallest (Zenoh)")
+        .legend(legend(grey));
+    let zenoh: Vec<f64> = rows.iter().map(|r| r.zenoh).collect();
+    let in_process: Vec<f64> = rows.iter().map(|r| r.in_process).collect();
+    let measured = [
+        ("over Zenoh", RGBColor(31, 119, 180), zenoh),
+        ("in process", RGBColor(44, 160, 44), in_process),
     ];
-    for (label, colour, pts) in series {
+    for (label, colour, rates) in measured {
+        let pts: Vec<(f64, f64)> = rows
+            .iter()
+            .zip(rates)
+            .map(|(r, rate)| (r.vehicles as f64, us(rate)))
+            .collect();
         chart
             .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2)))?
             .label(label)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
-            });
-        if label != "linear from the smallest (Zenoh)" {
-            chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 4, colour.filled())))?;
-        }
+            .legend(legend(colour));
+        chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 4, colour.filled())))?;
     }
     chart
         .configure_series_labels()

@@ -48,6 +48,18 @@ pub fn scenario_with(
     p.to_string_lossy().into_owned()
 }
 
+/// A paper.toml scenario whose target cannot be found (success within 1 nm),
+/// so every episode runs its full `max_time`.
+pub fn unfindable(dir: &Path, max_time: f64) -> String {
+    scenario(
+        dir,
+        &[
+            ("mission.max_time", max_time),
+            ("mission.success_distance", 1e-9),
+        ],
+    )
+}
+
 pub fn free_endpoint() -> String {
     let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())
@@ -149,6 +161,14 @@ pub const VEHICLES: [(&str, &str); 5] = [
     ("f0/uuv2", env!("CARGO_BIN_EXE_hhma-uuv")),
     ("f0/uuv3", env!("CARGO_BIN_EXE_hhma-uuv")),
 ];
+
+/// The agent of every vehicle of [`VEHICLES`].
+pub fn agents(cfg: &str, run: &str, ep: &str) -> Vec<Node> {
+    VEHICLES
+        .iter()
+        .map(|(id, bin)| agent(id, bin, cfg, run, ep))
+        .collect()
+}
 
 pub fn agent(id: &str, bin: &str, cfg: &str, run: &str, ep: &str) -> Node {
     agent_with(&[], id, bin, cfg, run, ep, &[])
