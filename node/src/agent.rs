@@ -32,7 +32,6 @@ use std::collections::HashMap;
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
-use tokio::sync::mpsc;
 use zenoh::config::WhatAmI;
 use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
@@ -268,7 +267,7 @@ async fn run(role: Role, args: AgentArgs, spec: Spec) -> Result<()> {
         s = session::open(zcfg, &what) => s?,
         _ = signal::stopped(&mut stop) => return Ok(()),
     };
-    let (txc, mut rx) = mpsc::unbounded_channel();
+    let (txc, mut rx) = inbox::Inbox::new();
     let mut keys = vec![
         Key::Sensors(id),
         Key::Welcome(id),
@@ -291,7 +290,7 @@ async fn run(role: Role, args: AgentArgs, spec: Spec) -> Result<()> {
     // The sim's token: when it comes the agent says hello; when it goes the
     // agent waits (its session keeps retrying the router) for the sim that
     // comes back.
-    subs.push(inbox::liveliness(&session, &Key::SimAlive.to_keyexpr(&run), txc).await?);
+    subs.push(inbox::liveliness(&session, &Key::SimAlive.to_keyexpr(&run), txc.clone()).await?);
     let publishers = publishers(&session, &run, id).await?;
     let alive = Key::Alive(id).to_keyexpr(&run);
     let token = session
@@ -326,6 +325,7 @@ async fn run(role: Role, args: AgentArgs, spec: Spec) -> Result<()> {
             },
             _ = sleep => core.handle_timeout(Instant::now()),
         }
+        core.shed(txc.take_shed());
     };
     drop(subs);
     token

@@ -23,7 +23,6 @@ use hhma_links::msg::{FormationSummary, HccSummary, LinkMsg, Override, OverrideA
 use hhma_links::wire::{self, Body, Envelope};
 use hhma_links::{Key, Run, VehicleId};
 use std::time::{Duration, Instant};
-use tokio::sync::mpsc;
 use zenoh::config::WhatAmI;
 use zenoh::qos::CongestionControl;
 
@@ -206,9 +205,9 @@ pub async fn run(args: HccArgs) -> Result<()> {
             timeout.as_secs_f64()
         ),
     };
-    let (tx, mut rx) = mpsc::unbounded_channel();
+    let (tx, mut rx) = inbox::Inbox::new();
     let summary_key = Key::HccSummary.to_keyexpr(&run);
-    let _sub = inbox::subscribe(&session, &summary_key, tx).await?;
+    let _sub = inbox::subscribe(&session, &summary_key, tx.clone()).await?;
     let override_key = Key::HccOverride.to_keyexpr(&run);
     let publisher = session
         .declare_publisher(override_key.clone())
@@ -273,6 +272,7 @@ pub async fn run(args: HccArgs) -> Result<()> {
                 }
             }
             m = rx.recv() => {
+                drops.shed(tx.take_shed());
                 let Some(Incoming::Sample { key, payload, .. }) = m else { continue };
                 let max = hhma_agents::check::MAX_FRAME_BYTES * 16;
                 let Some((_, env)) = hhma_rehearsal::intake::open(&run, &mut drops, &key, &payload, max) else {

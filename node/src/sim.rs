@@ -8,7 +8,7 @@
 //! print its lines (one JSON object per stdout line, [`SimLine`], for
 //! `hhma run`). Every rule of the protocol is in the core.
 
-use crate::inbox::{self, Incoming, Subscription};
+use crate::inbox::{self, Inbox, Incoming, Subscription};
 use crate::session::{self, ZenohArgs, DEFAULT_ENDPOINT};
 use crate::signal::{self, Stop};
 use crate::usage;
@@ -143,7 +143,9 @@ fn out(line: &SimLine) -> Result<()> {
 struct Shell {
     session: Session,
     _token: zenoh::liveliness::LivelinessToken,
-    inbox: mpsc::UnboundedReceiver<Incoming>,
+    inbox: mpsc::Receiver<Incoming>,
+    /// The subscriptions' side of `inbox`, for its shed count.
+    intake: Inbox,
     _subs: Vec<Subscription>,
     stop: Stop,
     publishers: HashMap<Key, Publisher<'static>>,
@@ -172,13 +174,13 @@ impl Shell {
             observers_drop(&mut cfg, run)?;
         }
         let session = session::open(cfg, "hhma-sim").await?;
-        let (tx, inbox) = mpsc::unbounded_channel();
+        let (tx, inbox) = Inbox::new();
         let subs = vec![
             inbox::subscribe(&session, &run.actuators_all(), tx.clone()).await?,
             inbox::subscribe(&session, &run.link_tx_all(Link::Acoustic), tx.clone()).await?,
             inbox::subscribe(&session, &run.link_tx_all(Link::Rf), tx.clone()).await?,
             inbox::subscribe(&session, &run.hello_all(), tx.clone()).await?,
-            inbox::liveliness(&session, &run.alive_all(), tx).await?,
+            inbox::liveliness(&session, &run.alive_all(), tx.clone()).await?,
         ];
         let realtime = args.clock == ClockMode::Realtime;
         let mut publishers = HashMap::new();
@@ -205,6 +207,7 @@ impl Shell {
             session,
             _token: token,
             inbox,
+            intake: tx,
             _subs: subs,
             stop: signal::stop_on_signals()?,
             publishers,
@@ -368,7 +371,9 @@ pub async fn run(args: SimArgs) -> Result<()> {
         if let Some(outcome) = core.outcome() {
             break outcome.map_err(|e| anyhow::anyhow!(e));
         }
-        match shell.wait(core.poll_timeout()).await {
+        let wake = shell.wait(core.poll_timeout()).await;
+        core.shed(shell.intake.take_shed());
+        match wake {
             Wake::Message(m) => core.handle(m, Instant::now()),
             Wake::Deadline => {
                 // What arrived before the deadline counts as in time, even

@@ -145,6 +145,11 @@ impl AgentCore {
         self.drops.counts()
     }
 
+    /// Counts `n` messages the shell shed because its inbox was full.
+    pub fn shed(&mut self, n: u64) {
+        self.drops.shed(n);
+    }
+
     /// Whether a sim has welcomed this agent.
     pub fn bound(&self) -> bool {
         self.binding.is_some()

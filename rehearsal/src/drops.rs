@@ -135,6 +135,14 @@ impl DropLog {
         }
     }
 
+    /// Counts `n` messages a node's shell shed unread because its inbox was
+    /// full (under [`Cause::Overflow`]; their keys were never read).
+    pub fn shed(&mut self, n: u64) {
+        for _ in 0..n {
+            self.drop(Cause::Overflow, "inbox", "the node's inbox was full");
+        }
+    }
+
     pub fn counts(&self) -> &Drops {
         &self.counts
     }
@@ -143,6 +151,16 @@ impl DropLog {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn messages_shed_by_a_full_inbox_count_as_overflow() {
+        let mut log = DropLog::new("test");
+        log.shed(0);
+        assert_eq!(log.counts().total(), 0);
+        log.shed(3);
+        assert_eq!(log.counts().overflow, 3);
+        assert_eq!(log.counts().total(), 3);
+    }
 
     #[test]
     fn drops_are_counted_by_cause() {

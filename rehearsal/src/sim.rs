@@ -241,6 +241,11 @@ impl SimCore {
         self.drops.counts()
     }
 
+    /// Counts `n` messages the shell shed because its inbox was full.
+    pub fn shed(&mut self, n: u64) {
+        self.drops.shed(n);
+    }
+
     /// The next message to publish.
     pub fn poll_transmit(&mut self) -> Option<Transmit> {
         self.transmits.pop_front()
