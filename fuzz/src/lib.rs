@@ -4,6 +4,8 @@
 //! binary. Every check panics on a violated property: that is what the fuzzer
 //! reports as a crash.
 
+pub mod protocol;
+
 use arbitrary::{Result, Unstructured};
 use hhma_links::msg::*;
 use hhma_links::wire::{DecodeError, HEADER_LEN, MAGIC, VERSION};
