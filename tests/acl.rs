@@ -389,9 +389,10 @@ fn a_uuv_certificate_can_neither_command_nor_read_another_vehicle() {
 
 /// Real time at 200×: neither uuv2's certificate nor one the ACL does not name
 /// can override (no summary shows it), the operator's can, and uuv1 then goes
-/// to the operator's point.
+/// to the operator's point. Sustained two-way TLS traffic: before the vendored
+/// zenoh-link-tls fix (vendor/README.md) the sim aborted in about half of
+/// these runs.
 #[test]
-#[ignore = "upstream zenoh bug: zenoh-link-tls 1.10 reads and writes one rustls stream from two threads through an UnsafeCell (eclipse-zenoh/zenoh#2557, open), and the sim aborts in its TLS tx-0 thread (dmesg: trap invalid opcode) in about half of these real-time runs; run with --ignored to reproduce"]
 fn only_the_operator_certificate_overrides() {
     let d = Deployment::new("override", "override", |sc| {
         sc.mission.max_time = 3000.0;
