@@ -117,8 +117,13 @@ impl DropLog {
 
     /// Counts one drop of a message on `key`; `why` says what was expected.
     pub fn drop(&mut self, cause: Cause, key: &str, why: impl std::fmt::Display) {
-        *self.counts.counter(cause) += 1;
-        self.unlogged += 1;
+        self.count(cause, 1, key, why);
+    }
+
+    /// Counts `n` drops of one cause and logs them as one, rate-limited.
+    fn count(&mut self, cause: Cause, n: u64, key: &str, why: impl std::fmt::Display) {
+        *self.counts.counter(cause) += n;
+        self.unlogged += n;
         let now = Instant::now();
         if self
             .last_log
@@ -138,8 +143,8 @@ impl DropLog {
     /// Counts `n` messages a node's shell shed unread because its inbox was
     /// full (under [`Cause::Overflow`]; their keys were never read).
     pub fn shed(&mut self, n: u64) {
-        for _ in 0..n {
-            self.drop(Cause::Overflow, "inbox", "the node's inbox was full");
+        if n > 0 {
+            self.count(Cause::Overflow, n, "inbox", "the node's inbox was full");
         }
     }
 
