@@ -21,11 +21,13 @@ use crate::usv::UsvComputer;
 use crate::uuv::UuvComputer;
 use hhma_links::emulator::Fate;
 use hhma_links::emulator::LinkReport;
-use hhma_links::msg::{Command, LinkMsg};
+use hhma_links::msg::LinkMsg;
 use hhma_links::wire;
 use hhma_links::{Frame, FrameEmulator, VehicleId};
 use hhma_sim::config::Scenario;
-use hhma_sim::world::{uuv_index, Found, Sensing, Snapshot, Starts, World, UUVS_PER_FORMATION};
+use hhma_sim::world::{
+    uuv_index, Commands, Found, Sensing, Snapshot, Starts, World, UUVS_PER_FORMATION,
+};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
 
@@ -260,8 +262,8 @@ impl Ocean {
         true
     }
 
-    /// Applies one command per vehicle, in [`Ocean::vehicles`] order, for one dt.
-    pub fn advance(&mut self, commands: &[Command]) {
+    /// Applies each vehicle's command for one dt.
+    pub fn advance(&mut self, commands: &Commands) {
         self.world.advance(commands);
     }
 
@@ -395,10 +397,9 @@ impl Mission {
             inbox.entry(d.dst).or_default().push((d.src, d.msg));
         }
         let ids = self.ocean.vehicles().to_vec();
-        let mut commands: Vec<Command> = Vec::with_capacity(ids.len());
+        let mut commands = Commands::new();
         for id in ids {
             let (Some(sensors), Some(c)) = (sensing.of(id), self.computer(id)) else {
-                commands.push(Command::Hold);
                 continue;
             };
             let msgs = inbox.remove(&id).unwrap_or_default();
@@ -412,7 +413,7 @@ impl Mission {
                 let payload = wire::encode_link(tick, id, &o.msg);
                 self.ocean.submit(id, o.dst, o.msg, payload);
             }
-            commands.push(out.command);
+            commands.insert(id, out.command);
         }
         self.ocean.advance(&commands);
         true

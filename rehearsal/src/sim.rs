@@ -775,7 +775,6 @@ impl SimCore {
         let Phase::Running(ep) = &mut self.phase else {
             return;
         };
-        let mut commands = Vec::with_capacity(self.ids.len());
         for v in &self.ids {
             let silent = ep.silent.entry(*v).or_default();
             if fresh.contains(v) {
@@ -788,10 +787,9 @@ impl SimCore {
                     *ep.holds.entry(*v).or_default() += 1;
                 }
             }
-            commands.push(ep.held[v]);
         }
         let tick = ep.ocean.world().tick();
-        ep.ocean.advance(&commands);
+        ep.ocean.advance(&ep.held);
         self.status_line(tick, now);
         self.begin_tick(now);
     }

@@ -8,7 +8,7 @@ use hhma_sim::geom::Vec3;
 use hhma_sim::rng::stream;
 use hhma_sim::sonar;
 use hhma_sim::uuv::UuvState;
-use hhma_sim::world::{Starts, World};
+use hhma_sim::world::{Commands, Starts, World};
 use std::hint::black_box;
 
 fn uuv_steps(c: &mut Criterion) {
@@ -42,12 +42,12 @@ fn uuv_steps(c: &mut Criterion) {
 fn world_tick(c: &mut Criterion) {
     let sc = Scenario::default();
     let mut world = World::new(&sc, 1, &Starts::Random, false);
-    let cmds: Vec<Command> = world
+    let cmds: Commands = world
         .vehicles()
-        .iter()
+        .into_iter()
         .map(|v| match v {
-            hhma_links::VehicleId::Uuv { .. } => Command::UuvAccel([0.1, 0.0, 0.0, 0.0, 0.01]),
-            _ => Command::Hold,
+            hhma_links::VehicleId::Uuv { .. } => (v, Command::UuvAccel([0.1, 0.0, 0.0, 0.0, 0.01])),
+            _ => (v, Command::Hold),
         })
         .collect();
     c.bench_function("world tick (1 UAV, 1 USV, 3 UUVs)", |b| {

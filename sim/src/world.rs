@@ -17,6 +17,14 @@ use hhma_links::msg::{Command, Sensors, UavSensors, UsvSensors, UuvSensors};
 use hhma_links::VehicleId;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// What each vehicle does for the next dt, by id. A vehicle without an entry
+/// holds. Kinds are checked where commands enter (the vehicle computers make
+/// their own kind; the rehearsal's intake refuses a command of another kind):
+/// [`World::advance`] still treats a mismatched kind as a hold rather than
+/// trusting it.
+pub type Commands = BTreeMap<VehicleId, Command>;
 
 /// Number of UUVs in a basic formation (paper Sec. III-A).
 pub const UUVS_PER_FORMATION: usize = 3;
@@ -278,27 +286,26 @@ impl World {
         Sensing { uav, usvs, uuvs }
     }
 
-    /// Applies one command per vehicle (in [`World::vehicles`] order) for `dt`. A
-    /// command of the wrong kind for its vehicle is treated as `Hold`.
-    pub fn advance(&mut self, commands: &[Command]) {
+    /// Applies each vehicle's command (see [`Commands`]) for `dt`.
+    pub fn advance(&mut self, commands: &Commands) {
         let cfg = &self.cfg;
         let dt = cfg.mission.dt;
-        let mut cmd = commands.iter().copied();
-        let mut next = || cmd.next().unwrap_or(Command::Hold);
-        match next() {
+        let of = |id: VehicleId| commands.get(&id).copied().unwrap_or(Command::Hold);
+        match of(VehicleId::Uav) {
             Command::UavVelocity(v) => self.uav.step(Vec2::from(v), cfg.uav.speed, dt),
             _ => self.uav.step(Vec2::zeros(), cfg.uav.speed, dt),
         }
         for f in 0..self.usvs.len() {
-            let want = match next() {
+            let (usv, state) = &mut self.usvs[f];
+            let want = match of(*usv) {
                 Command::UsvVelocity(v) => Vec2::from(v),
                 _ => Vec2::zeros(),
             };
-            self.usvs[f].1.step(want, &cfg.usv, dt);
+            state.step(want, &cfg.usv, dt);
             let (lo, hi) = cfg.uuv_box(f);
             for u in self.uuvs[f * UUVS_PER_FORMATION..(f + 1) * UUVS_PER_FORMATION].iter_mut() {
                 let before = u.state.position();
-                match next() {
+                match of(u.id) {
                     Command::UuvAccel(a) => u.state.step(&a, &cfg.uuv, dt),
                     Command::UuvVelocity { vel, heading } => {
                         u.state
