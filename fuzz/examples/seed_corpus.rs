@@ -34,14 +34,6 @@ fn main() {
     };
     let bodies = [
         (
-            "clock",
-            usv,
-            Body::Clock(Clock {
-                tick: 120,
-                time: 12.0,
-            }),
-        ),
-        (
             "uuv-sensors",
             uuv,
             Body::UuvSensors(UuvSensors {

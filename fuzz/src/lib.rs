@@ -165,26 +165,22 @@ fn command(u: &mut Unstructured) -> Result<Command> {
 
 /// Any message body.
 pub fn body(u: &mut Unstructured) -> Result<Body> {
-    Ok(match u.int_in_range(0..=5u8)? {
-        0 => Body::Clock(Clock {
-            tick: u.arbitrary()?,
-            time: u.arbitrary()?,
-        }),
-        1 => Body::UuvSensors(UuvSensors {
+    Ok(match u.int_in_range(0..=4u8)? {
+        0 => Body::UuvSensors(UuvSensors {
             pose: u.arbitrary()?,
             vel: u.arbitrary()?,
             kappa: u.arbitrary()?,
         }),
-        2 => Body::UsvSensors(UsvSensors {
+        1 => Body::UsvSensors(UsvSensors {
             pose: u.arbitrary()?,
             vel: u.arbitrary()?,
             oracle_target: u.arbitrary()?,
         }),
-        3 => Body::UavSensors(UavSensors {
+        2 => Body::UavSensors(UavSensors {
             pos: u.arbitrary()?,
             heading: u.arbitrary()?,
         }),
-        4 => Body::Actuators(Actuators {
+        3 => Body::Actuators(Actuators {
             tick: u.arbitrary()?,
             frames_sent: u.arbitrary()?,
             command: command(u)?,

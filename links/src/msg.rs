@@ -10,13 +10,6 @@
 use crate::VehicleId;
 use serde::{Deserialize, Serialize};
 
-/// Sim → all: the tick that is starting and its simulated time in seconds.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Clock {
-    pub tick: u64,
-    pub time: f64,
-}
-
 /// Sim → UUV computer: own navigation state and the forward-looking sonar reading.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct UuvSensors {

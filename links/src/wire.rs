@@ -6,14 +6,14 @@
 //! byte lets two builds refuse each other with a clear error instead of misreading.
 //! Decoding never panics: every failure is a [`DecodeError`] the node counts and logs.
 
-use crate::msg::{Actuators, Clock, LinkMsg, UavSensors, UsvSensors, UuvSensors};
+use crate::msg::{Actuators, LinkMsg, UavSensors, UsvSensors, UuvSensors};
 use crate::VehicleId;
 use serde::{Deserialize, Serialize};
 
 /// First two bytes of every encoded envelope.
 pub const MAGIC: [u8; 2] = *b"HM";
 /// Wire format version; bump on any change to the envelope or a message body.
-pub const VERSION: u8 = 2;
+pub const VERSION: u8 = 3;
 /// Bytes before the postcard payload.
 pub const HEADER_LEN: usize = MAGIC.len() + 1;
 
@@ -28,7 +28,6 @@ pub struct Envelope {
 /// Every message kind; see [`crate::msg`] for each body's meaning.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Body {
-    Clock(Clock),
     UuvSensors(UuvSensors),
     UsvSensors(UsvSensors),
     UavSensors(UavSensors),
@@ -183,7 +182,6 @@ mod tests {
 
     fn body() -> impl Strategy<Value = Body> {
         prop_oneof![
-            (any::<u64>(), f64s()).prop_map(|(tick, time)| Body::Clock(Clock { tick, time })),
             (uniform5(f64s()), uniform5(f64s()), uniform4(f64s()))
                 .prop_map(|(pose, vel, kappa)| Body::UuvSensors(UuvSensors { pose, vel, kappa })),
             (
@@ -226,7 +224,7 @@ mod tests {
         #[test]
         fn round_trip_every_message(env in envelope()) {
             let bytes = encode(&env);
-            prop_assert_eq!(&bytes[..3], b"HM\x02");
+            prop_assert_eq!(&bytes[..3], b"HM\x03");
             prop_assert_eq!(decode(&bytes), Ok(env));
         }
 
@@ -418,7 +416,10 @@ mod tests {
         encode(&Envelope {
             tick: 7,
             sender: VehicleId::Uav,
-            body: Body::Clock(Clock { tick: 7, time: 7.0 }),
+            body: Body::UavSensors(UavSensors {
+                pos: [1.0, 2.0, 30.0],
+                heading: 0.5,
+            }),
         })
     }
 

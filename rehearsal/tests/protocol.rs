@@ -310,7 +310,13 @@ fn junk_oversize_and_undecodable_inputs_are_counted() {
                 None,
                 Input::Sample {
                     key: key.clone(),
-                    payload: b"HM\x02junk".to_vec(),
+                    // A valid header, then junk.
+                    payload: [
+                        &hhma_links::wire::MAGIC[..],
+                        &[hhma_links::wire::VERSION],
+                        b"junk",
+                    ]
+                    .concat(),
                     attachment: None,
                 },
             ),
