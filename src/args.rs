@@ -5,6 +5,7 @@ use anyhow::Result;
 use clap::{Args, ValueEnum};
 use hhma_agents::planner::PlannerKind;
 use hhma_agents::policy::{PolicyFiles, Role};
+use hhma_links::LinkConfig;
 use hhma_node::policies::PolicyArgs;
 use hhma_node::usage;
 use hhma_sim::config::{Motion, Scenario};
@@ -31,6 +32,14 @@ pub struct EpisodeArgs {
     /// First episode seed (episode i uses seed + i); default: the scenario's seed.
     #[arg(long)]
     seed: Option<u64>,
+    /// Link preset: a name in configs/links/ (ideal, paper, lossy, harsh,
+    /// physical) or a TOML file (replaces the scenario's `[links]`).
+    #[arg(long)]
+    links: Option<String>,
+    /// Set one numeric scenario key, e.g. `--set sonar.range=40` or
+    /// `--set target.drift_speed=0.5` (repeatable; applied after `--links`).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
     #[command(flatten)]
     policies: PolicyArgs,
 }
@@ -49,6 +58,22 @@ impl EpisodeArgs {
                 MotionArg::Ideal => Motion::Ideal,
                 MotionArg::Kinematic => Motion::Kinematic,
             };
+        }
+        if let Some(name) = &self.links {
+            sc.links = link_preset(name)?;
+        }
+        for kv in &self.set {
+            let (key, value) = kv
+                .split_once('=')
+                .and_then(|(k, v)| Some((k.trim(), v.trim().parse::<f64>().ok()?)))
+                .ok_or_else(|| {
+                    usage(format!(
+                        "--set {kv:?}: expected KEY=NUMBER, e.g. sonar.range=40"
+                    ))
+                })?;
+            sc = sc
+                .with_number(key, value, Path::new("--set"))
+                .map_err(usage)?;
         }
         Ok(sc)
     }
@@ -78,6 +103,16 @@ impl EpisodeArgs {
     pub fn planner(&self, name: &str) -> Result<(PlannerKind, PolicyFiles)> {
         planner(name, &self.policies)
     }
+}
+
+/// A link preset by name (a file in configs/links/) or path (ending `.toml`).
+pub fn link_preset(name: &str) -> Result<LinkConfig> {
+    let file = if name.ends_with(".toml") {
+        PathBuf::from(name)
+    } else {
+        Path::new("configs/links").join(format!("{name}.toml"))
+    };
+    LinkConfig::from_toml_file(&file).map_err(usage)
 }
 
 /// The name `--motion` takes for the scenario's UUV motion.

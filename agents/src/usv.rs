@@ -35,8 +35,6 @@ pub struct UsvComputer {
 
 impl UsvComputer {
     pub fn new(f: u8, sc: &Scenario, planner: Box<dyn Planner>) -> Self {
-        let (tlo, thi) = sc.target_box();
-        let c = (tlo + thi) / 2.0;
         UsvComputer {
             f,
             d_max: sc.usv.d_max,
@@ -44,7 +42,7 @@ impl UsvComputer {
             views: [None; UUVS_PER_FORMATION],
             last_sent: std::array::from_fn(|_| (Vec::new(), 0)),
             seq: [0; UUVS_PER_FORMATION],
-            estimate: [c.x, c.y, c.z, (thi - tlo).norm() / 2.0],
+            estimate: sc.prior(f as usize),
             estimate_override: None,
             mtp_override: [None; UUVS_PER_FORMATION],
         }

@@ -94,6 +94,9 @@ pub struct FormationConfig {
 pub enum SweepArea {
     /// The target region's horizontal extent, clipped to the formation's box.
     TargetRegion,
+    /// The target region's horizontal extent, and only the layers whose
+    /// tracks pass within half a spacing of its depth range.
+    TargetVolume,
     /// The formation's whole UUV box.
     Box,
 }
@@ -426,6 +429,24 @@ impl Scenario {
     pub fn target_box(&self) -> (crate::geom::Vec3, crate::geom::Vec3) {
         (self.region.target_min.into(), self.region.target_max.into())
     }
+
+    /// Formation `f`'s prior on the target, [x, y, z, r] in the earth frame:
+    /// the centre and half-diagonal of the part of the target region inside
+    /// its UUV box (the whole region when they do not meet). It is the USV's
+    /// first estimate O^E(0), r^E(0), and what the homing rules relax to, so
+    /// each formation starts from where *its* UUVs can find the target.
+    pub fn prior(&self, f: usize) -> [f64; 4] {
+        let (tlo, thi) = self.target_box();
+        let (blo, bhi) = self.uuv_box(f);
+        let (lo, hi) = (tlo.sup(&blo), thi.inf(&bhi));
+        let (lo, hi) = if (0..3).all(|k| lo[k] <= hi[k]) {
+            (lo, hi)
+        } else {
+            (tlo, thi)
+        };
+        let c = (lo + hi) / 2.0;
+        [c.x, c.y, c.z, (hi - lo).norm() / 2.0]
+    }
 }
 
 fn one_line(s: &str) -> String {
@@ -455,6 +476,25 @@ mod tests {
     #[test]
     fn empty_file_is_the_default_scenario() {
         assert_eq!(parse("").unwrap(), Scenario::default());
+    }
+
+    #[test]
+    fn each_formation_s_prior_is_its_part_of_the_target_region() {
+        let sc = Scenario::default();
+        let half_diagonal = 3f64.sqrt() * 50.0;
+        assert_eq!(sc.prior(0), [100.0, 100.0, -100.0, half_diagonal]);
+        let two = parse(
+            "[region]\ntarget_max = [350.0, 150.0, -50.0]\n\
+             [[formations]]\norigin = [0.0, 0.0]\n[[formations]]\norigin = [200.0, 0.0]\n\
+             [[formations]]\norigin = [0.0, 400.0]\n",
+        )
+        .unwrap();
+        let r = (150f64.powi(2) + 2.0 * 100f64.powi(2)).sqrt() / 2.0;
+        assert_eq!(two.prior(0), [125.0, 100.0, -100.0, r]);
+        assert_eq!(two.prior(1), [275.0, 100.0, -100.0, r]);
+        // A formation whose box misses the region starts from the whole region.
+        let whole = (300f64.powi(2) + 2.0 * 100f64.powi(2)).sqrt() / 2.0;
+        assert_eq!(two.prior(2), [200.0, 100.0, -100.0, whole]);
     }
 
     #[test]

@@ -3,22 +3,65 @@
 
 use crate::args::{motion_name, EpisodeArgs};
 use crate::paper;
-use crate::stats::PlannerStats;
+use crate::stats::{PlannerStats, PAPER_HORIZON_S};
 use anyhow::{Context, Result};
 use hhma_agents::mission::{run_episode, EpisodeResult, EpisodeSpec};
 use hhma_agents::planner::PlannerKind;
 use hhma_agents::policy::{PolicyError, PolicyFiles};
-use hhma_sim::config::Scenario;
+use hhma_sim::config::{Motion, Scenario};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+/// Which motion and time limit each planner runs with.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Protocol {
+    /// Every planner with the scenario's motion and time limit.
+    #[default]
+    Scenario,
+    /// The paper's Sec. V: `rl`, `homing` and `oracle` through the UUV
+    /// kinematics with a 640 s limit (its training horizon), the four sweeps as
+    /// ideal point masses with the scenario's limit.
+    Paper,
+}
+
+impl Protocol {
+    /// The scenario `planner` runs in under this protocol.
+    pub fn scenario(self, planner: PlannerKind, sc: &Scenario) -> Scenario {
+        let mut sc = sc.clone();
+        if self == Protocol::Paper {
+            if planner.drives_with_moving_policy() || planner.needs_oracle() {
+                sc.mission.motion = Motion::Kinematic;
+                sc.mission.max_time = PAPER_HORIZON_S;
+            } else {
+                sc.mission.motion = Motion::Ideal;
+            }
+        }
+        sc
+    }
+
+    /// How the table's footnote names the motion.
+    fn motion(self, sc: &Scenario) -> String {
+        match self {
+            Protocol::Scenario => format!("`{}`", motion_name(sc)),
+            Protocol::Paper => format!(
+                "per the paper's protocol (`rl`, `homing`, `oracle` kinematic with a {PAPER_HORIZON_S} s limit; the sweeps ideal, {} s)",
+                sc.mission.max_time
+            ),
+        }
+    }
+}
+
 #[derive(clap::Args)]
 pub struct Args {
     #[command(flatten)]
     setup: EpisodeArgs,
+    /// `paper`: each planner in the motion and time limit the paper ran it
+    /// with (overrides `--motion` and, for `rl`, `homing` and `oracle`, `--max-time`).
+    #[arg(long, value_enum, default_value = "scenario")]
+    protocol: Protocol,
     /// `all` or a comma-separated list of planners.
     #[arg(long, default_value = "all")]
     planner: String,
@@ -49,12 +92,12 @@ pub fn run(a: Args) -> Result<()> {
         a.episodes,
         seed,
         seed + a.episodes - 1,
-        motion_name(&sc),
+        a.protocol.motion(&sc),
         sc.mission.max_time,
         pool.current_num_threads()
     );
     let started = std::time::Instant::now();
-    let results = pool.install(|| run_all(&sc, &planners, a.episodes, seed))?;
+    let results = pool.install(|| run_all(&sc, a.protocol, &planners, a.episodes, seed))?;
     let stats = summarise(&planners, &results);
     let has = |k: PlannerKind| planners.iter().any(|(p, _)| *p == k);
     let reference = [PlannerKind::Rl, PlannerKind::Oracle]
@@ -62,7 +105,7 @@ pub fn run(a: Args) -> Result<()> {
         .find(|&k| has(k))
         .unwrap_or(planners[0].0)
         .name();
-    println!("{}", table(&stats, reference, motion_name(&sc)));
+    println!("{}", table(&stats, reference, &a.protocol.motion(&sc)));
     let json = write_outputs(&a.out, &results, &stats)?;
     eprintln!(
         "wrote {0}/eval.csv and {0}/eval.json in {1:.1} s wall time",
@@ -81,13 +124,19 @@ pub fn run(a: Args) -> Result<()> {
 /// no episode is silently dropped.
 pub fn run_all(
     sc: &Scenario,
+    protocol: Protocol,
     planners: &[(PlannerKind, PolicyFiles)],
     episodes: u64,
     seed: u64,
 ) -> Result<Vec<EpisodeResult>, PolicyError> {
-    let jobs: Vec<(&(PlannerKind, PolicyFiles), u64)> = planners
+    let scenarios: Vec<Scenario> = planners
         .iter()
-        .flat_map(|p| (0..episodes).map(move |i| (p, seed.wrapping_add(i))))
+        .map(|(p, _)| protocol.scenario(*p, sc))
+        .collect();
+    let jobs: Vec<(&(PlannerKind, PolicyFiles), &Scenario, u64)> = planners
+        .iter()
+        .zip(&scenarios)
+        .flat_map(|(p, sc)| (0..episodes).map(move |i| (p, sc, seed.wrapping_add(i))))
         .collect();
     let bar = ProgressBar::new(jobs.len() as u64);
     bar.set_style(
@@ -99,9 +148,9 @@ pub fn run_all(
     );
     let out = jobs
         .par_iter()
-        .map(|&(&(planner, ref policies), seed)| {
+        .map(|&(&(planner, ref policies), scenario, seed)| {
             let r = run_episode(&EpisodeSpec {
-                scenario: sc,
+                scenario,
                 planner,
                 policies,
                 seed,
@@ -181,7 +230,7 @@ fn table(stats: &[PlannerStats], reference: &str, motion: &str) -> String {
     }
     let _ = writeln!(
         t,
-        "\nOurs: {} episodes per planner, motion `{motion}`; decrease/increment relative to `{reference}`. Paper: 1000 tests, relative to its RL method.",
+        "\nOurs: {} episodes per planner, motion {motion}; decrease/increment relative to `{reference}`. Paper: 1000 tests, relative to its RL method.",
         stats.first().map_or(0, |s| s.episodes)
     );
     t

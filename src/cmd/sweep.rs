@@ -2,7 +2,7 @@
 //! every value, with 95 % confidence intervals — the link-degradation experiments.
 
 use crate::args::EpisodeArgs;
-use crate::cmd::eval::run_all;
+use crate::cmd::eval::{run_all, Protocol};
 use crate::plot::fonts;
 use crate::stats::PlannerStats;
 use anyhow::{Context, Result};
@@ -106,7 +106,7 @@ fn cells(
     let mut cells = Vec::new();
     for (v, s) in values.iter().zip(&scenarios) {
         eprintln!("{key} = {v}");
-        let results = run_all(s, planners, episodes, seed)?;
+        let results = run_all(s, Protocol::Scenario, planners, episodes, seed)?;
         for (p, _) in planners {
             let eps: Vec<&EpisodeResult> =
                 results.iter().filter(|r| r.planner == p.name()).collect();

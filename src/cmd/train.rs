@@ -1,14 +1,14 @@
 //! `hhma train moving|search`: the offline trainers of hhma-train behind the
 //! launcher, with the scenario, link preset, preset, seed and resume options.
 
+use crate::args::link_preset;
 use anyhow::Result;
 use clap::ValueEnum;
-use hhma_links::LinkConfig;
 use hhma_node::usage;
 use hhma_sim::config::Scenario;
 use hhma_train::moving::{MovingTrainConfig, Preset};
 use hhma_train::{moving, search, RunOptions};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum What {
@@ -62,15 +62,6 @@ pub struct Args {
     /// Output directory.
     #[arg(long)]
     out: PathBuf,
-}
-
-fn link_preset(name: &str) -> Result<LinkConfig> {
-    let file = if name.ends_with(".toml") {
-        PathBuf::from(name)
-    } else {
-        Path::new("configs/links").join(format!("{name}.toml"))
-    };
-    LinkConfig::from_toml_file(&file).map_err(usage)
 }
 
 pub fn run(a: Args) -> Result<()> {

@@ -19,81 +19,101 @@
 //!   deviation, inflated by a process noise every tick so that the estimate
 //!   keeps following new fixes. Without a fix the estimate relaxes back
 //!   towards the prior (the target region's centre and half-diagonal), so a
-//!   wrong estimate is eventually given up.
+//!   wrong estimate is eventually given up. The prior and the sonar come from
+//!   the scenario ([`HomingRules::new`]).
 //! - Planning: the UUVs circle the estimated centre on three depth layers,
 //!   each chasing a point a quarter turn ahead of itself on a circle whose
 //!   radius shrinks with the estimate's: a wide sweep while the target is
-//!   unknown, all three converging on the centre once it is.
+//!   unknown, all three converging on the centre once it is. The widest
+//!   circle and the layers' spacing scale with the sonar range.
 
 use crate::actor::Actor;
 use crate::policy::Role;
+use hhma_sim::config::Scenario;
 use hhma_sim::geom::Vec3;
 use hhma_sim::sonar::{noise_level, polar, SonarConfig};
 use hhma_sim::uuv::UuvState;
 use hhma_sim::world::UUVS_PER_FORMATION;
-/// The estimate the rules relax to without a fix, in the formation frame:
-/// the paper scenario's prior, the target cube's centre and half-diagonal (m).
-const PRIOR: [f32; 4] = [100.0, 100.0, -100.0, 86.6];
-const PRIOR_RADIUS: f32 = PRIOR[3];
+
 /// Fraction of the gap to the prior radius closed per tick without a fix.
 const RELAX: f32 = 0.02;
-/// The sonar range the fix weights assume (m): Table I.
-const SONAR_RANGE: f32 = 60.0;
 /// The smallest standard deviation a fix is given (m).
 const MIN_SIGMA: f32 = 2.0;
 /// The smallest radius an update may leave (m).
 const MIN_RADIUS: f32 = 2.0;
 /// Variance added to the estimate before each update (m²).
 const PROCESS_NOISE: f32 = 9.0;
-/// The widest sweep circle (m) and how it scales with the estimate radius.
-const MAX_SWEEP: f32 = 35.0;
+/// The widest sweep circle as a fraction of the sonar range (35 m at Table
+/// I's 60 m), and how the circle scales with the estimate radius.
+const SWEEP_PER_RANGE: f32 = 35.0 / 60.0;
 const SWEEP_PER_RADIUS: f32 = 0.5;
-/// Depth offsets of the three layers at the prior radius (m), scaled with it.
-const LAYERS: [f32; UUVS_PER_FORMATION] = [30.0, 0.0, -30.0];
+/// Depth offsets of the three layers at the prior radius, as fractions of the
+/// sonar range (±30 m at 60 m), scaled with the estimate radius.
+const LAYERS_PER_RANGE: [f32; UUVS_PER_FORMATION] = [0.5, 0.0, -0.5];
 /// How far ahead on the circle each UUV aims (rad).
 const LEAD: f32 = std::f32::consts::FRAC_PI_2;
 
+/// What the rules know of the scenario, for one formation: the prior its USV
+/// starts from (in the formation frame) and the sonar its UUVs carry.
+#[derive(Clone, Debug)]
+pub struct HomingRules {
+    /// [x, y, z, r]: where the estimate relaxes to without a fix.
+    prior: [f32; 4],
+    sonar: SonarConfig,
+}
+
 /// The estimating rule on the π^E observation (31 → 5).
-#[derive(Clone, Copy, Debug, Default)]
-pub struct HomingEstimator;
+#[derive(Clone, Debug)]
+pub struct HomingEstimator(pub HomingRules);
 
 /// The planning rule on the π^P observation (34 → 9).
-#[derive(Clone, Copy, Debug, Default)]
-pub struct HomingPlanner;
+#[derive(Clone, Debug)]
+pub struct HomingPlanner(pub HomingRules);
 
 fn clamp_to(role: Role, k: usize, v: f32) -> f32 {
     v.clamp(role.action_low()[k], role.action_high()[k])
 }
 
-impl HomingEstimator {
+impl HomingRules {
+    /// The rules for formation `f` of `sc`: its prior ([`Scenario::prior`])
+    /// moved into the formation frame, and the scenario's sonar.
+    pub fn new(sc: &Scenario, f: usize) -> Self {
+        let [x, y, z, r] = sc.prior(f);
+        let o = sc.formations[f].origin;
+        HomingRules {
+            prior: [(x - o[0]) as f32, (y - o[1]) as f32, z as f32, r as f32],
+            sonar: sc.sonar.clone(),
+        }
+    }
+
     /// The standard deviation (m) of the fix `u[6..9]` of the UUV whose
-    /// estimating observation slice is `u`, given the estimate `prev`
-    /// (Table I's sonar). The range the noise scales with is not the noisy
-    /// reading's (short readings are as often far targets) but the farthest
-    /// the estimate allows, min(R_max, |O^E − η^U| + r^E).
-    fn fix_sigma(u: &[f32], prev: &[f32]) -> f32 {
+    /// estimating observation slice is `u`, given the estimate `prev`. The
+    /// range the noise scales with is not the noisy reading's (short readings
+    /// are as often far targets) but the farthest the estimate allows,
+    /// min(R_max, |O^E − η^U| + r^E).
+    fn fix_sigma(&self, u: &[f32], prev: &[f32]) -> f32 {
         let f = |k: usize| f64::from(u[k]);
         let uuv = UuvState {
             pose: [f(0), f(1), f(2), f(3), f(4)],
             vel: [0.0; 5],
         };
-        let sonar = SonarConfig::default();
-        let [a, e, _] = polar(&sonar, &uuv, &Vec3::new(f(6), f(7), f(8)));
+        let sonar = &self.sonar;
+        let [a, e, _] = polar(sonar, &uuv, &Vec3::new(f(6), f(7), f(8)));
         let to_estimate = (0..3).map(|k| (prev[k] - u[k]).powi(2)).sum::<f32>().sqrt();
-        let range = f64::from((to_estimate + prev[3]).min(SONAR_RANGE));
-        let m = noise_level(&sonar, &[a, e, range]);
+        let range = f64::from(to_estimate + prev[3]).min(sonar.range);
+        let m = sonar.noise_scale * noise_level(sonar, &[a, e, range]);
         let sigma = m * range * (1.0 + a * a + e * e).sqrt();
         (sigma as f32).max(MIN_SIGMA)
     }
 
-    /// The action [O′, r′, λ] for one observation.
-    pub fn action(obs: &[f32]) -> [f32; 5] {
+    /// The estimating action [O′, r′, λ] for one observation.
+    pub fn estimate(&self, obs: &[f32]) -> [f32; 5] {
         let prev = &obs[27..31];
         let (mut info, mut sum) = (0.0f32, [0.0f32; 3]);
         for u in obs[..27].chunks(9) {
             if u[5] > 0.5 {
                 let fix = [u[6], u[7], u[8]];
-                let w = 1.0 / Self::fix_sigma(u, prev).powi(2);
+                let w = 1.0 / self.fix_sigma(u, prev).powi(2);
                 info += w;
                 (0..3).for_each(|k| sum[k] += w * fix[k]);
             }
@@ -108,25 +128,25 @@ impl HomingEstimator {
             let r_new = (target - (1.0 - lambda) * r) / lambda;
             [fused[0], fused[1], fused[2], r_new, lambda]
         } else {
-            [PRIOR[0], PRIOR[1], PRIOR[2], PRIOR[3], RELAX]
+            let p = self.prior;
+            [p[0], p[1], p[2], p[3], RELAX]
         };
         std::array::from_fn(|k| clamp_to(Role::Estimating, k, raw[k]))
     }
-}
 
-impl HomingPlanner {
-    /// The action (three MTPs) for one observation.
-    pub fn action(obs: &[f32]) -> [f32; 9] {
+    /// The planning action (three MTPs) for one observation.
+    pub fn plan(&self, obs: &[f32]) -> [f32; 9] {
         let e = &obs[30..34];
-        let sweep = (SWEEP_PER_RADIUS * e[3]).min(MAX_SWEEP);
-        let depth = (e[3] / PRIOR_RADIUS).min(1.0);
+        let range = self.sonar.range as f32;
+        let sweep = (SWEEP_PER_RADIUS * e[3]).min(SWEEP_PER_RANGE * range);
+        let depth = (e[3] / self.prior[3]).min(1.0);
         let mut a = [0.0f32; 9];
         for (i, u) in obs[..30].chunks(10).enumerate() {
             let phi = (u[1] - e[1]).atan2(u[0] - e[0]) + LEAD;
             let mtp = [
                 e[0] + sweep * phi.cos(),
                 e[1] + sweep * phi.sin(),
-                e[2] + LAYERS[i] * depth,
+                e[2] + LAYERS_PER_RANGE[i] * range * depth,
             ];
             for k in 0..3 {
                 a[3 * i + k] = clamp_to(Role::Planning, 3 * i + k, mtp[k]);
@@ -138,19 +158,24 @@ impl HomingPlanner {
 
 impl Actor for HomingEstimator {
     fn act(&mut self, obs: &[f32]) -> Result<Vec<f32>, String> {
-        Ok(Self::action(obs).to_vec())
+        Ok(self.0.estimate(obs).to_vec())
     }
 }
 
 impl Actor for HomingPlanner {
     fn act(&mut self, obs: &[f32]) -> Result<Vec<f32>, String> {
-        Ok(Self::action(obs).to_vec())
+        Ok(self.0.plan(obs).to_vec())
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The rules on the paper's scenario: prior [100, 100, −100, 86.6], 60 m sonar.
+    fn paper() -> HomingRules {
+        HomingRules::new(&Scenario::default(), 0)
+    }
 
     fn estimating_obs(fixes: [Option<([f32; 3], [f32; 3])>; 3], prev: [f32; 4]) -> Vec<f32> {
         let mut obs = Vec::new();
@@ -166,7 +191,7 @@ mod tests {
 
     /// The estimate after one rule action and the Eq. 11 blend.
     fn next(fixes: [Option<([f32; 3], [f32; 3])>; 3], prev: [f32; 4]) -> [f64; 4] {
-        let a = HomingEstimator::action(&estimating_obs(fixes, prev));
+        let a = paper().estimate(&estimating_obs(fixes, prev));
         crate::planner::blend(prev.map(f64::from), &a)
     }
 
@@ -220,15 +245,45 @@ mod tests {
         obs[10..13].copy_from_slice(&[100.0, 150.0, -100.0]);
         obs[20..23].copy_from_slice(&[50.0, 100.0, -100.0]);
         obs[30..34].copy_from_slice(&[100.0, 100.0, -100.0, 86.6]);
-        let a = HomingPlanner::action(&obs);
+        let a = paper().plan(&obs);
         // UUV 1 east of the centre aims a quarter turn ahead: north, 35 m out, 30 m up.
         assert!((a[0] - 100.0).abs() < 1e-3 && (a[1] - 135.0).abs() < 1e-3);
         assert!((a[2] + 70.0).abs() < 1e-3 && (a[8] + 130.0).abs() < 1e-3);
         obs[33] = 2.0;
-        let a = HomingPlanner::action(&obs);
+        let a = paper().plan(&obs);
         for m in a.chunks(3) {
             let d = ((m[0] - 100.0).powi(2) + (m[1] - 100.0).powi(2)).sqrt();
             assert!(d <= 1.0 + 1e-4 && (m[2] + 100.0).abs() < 1.0, "{a:?}");
         }
+    }
+
+    #[test]
+    fn the_sweep_and_the_prior_follow_the_scenario() {
+        let mut sc = Scenario::default();
+        sc.sonar.range = 40.0;
+        sc.formations.push(hhma_sim::config::FormationConfig {
+            origin: [200.0, 0.0],
+        });
+        sc.region.target_max[0] = 350.0;
+        // Formation 1 owns x ∈ [200, 400]: its part of the target region is
+        // x ∈ [200, 350], centred 75 m into its own frame.
+        let rules = HomingRules::new(&sc, 1);
+        let r = (150.0f32.powi(2) + 2.0 * 100.0f32.powi(2)).sqrt() / 2.0;
+        let want = [75.0, 100.0, -100.0, r];
+        assert!(
+            (0..4).all(|k| (rules.prior[k] - want[k]).abs() < 1e-3),
+            "{:?}",
+            rules.prior
+        );
+        let mut obs = vec![0.0f32; 34];
+        obs[..3].copy_from_slice(&[150.0, 100.0, -100.0]);
+        obs[30..34].copy_from_slice(&[100.0, 100.0, -100.0, r]);
+        let a = rules.plan(&obs);
+        // 40 m sonar: a sweep of at most 23.3 m, layers ±20 m at the prior radius.
+        assert!((a[1] - (100.0 + 40.0 * 35.0 / 60.0)).abs() < 1e-3, "{a:?}");
+        assert!(
+            (a[2] + 80.0).abs() < 1e-3 && (a[8] + 120.0).abs() < 1e-3,
+            "{a:?}"
+        );
     }
 }

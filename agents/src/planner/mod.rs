@@ -10,7 +10,7 @@ mod oracle;
 mod rl;
 mod sweep;
 
-pub use homing::{HomingEstimator, HomingPlanner};
+pub use homing::{HomingEstimator, HomingPlanner, HomingRules};
 pub use oracle::Oracle;
 pub use rl::{blend, RlPlanner};
 pub use sweep::{parallel_path, square_path, Sweep};
@@ -176,9 +176,10 @@ impl PlannerKind {
             }
             PlannerKind::Homing => {
                 let o = sc.formations[f].origin;
+                let rules = HomingRules::new(sc, f);
                 Box::new(RlPlanner::new(
-                    Box::new(HomingEstimator),
-                    Box::new(HomingPlanner),
+                    Box::new(HomingEstimator(rules.clone())),
+                    Box::new(HomingPlanner(rules)),
                     [o[0], o[1]],
                 ))
             }

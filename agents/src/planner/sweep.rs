@@ -24,7 +24,7 @@ fn area(sc: &Scenario, f: usize) -> [f64; 4] {
     let (lo, hi) = sc.uuv_box(f);
     match sc.baselines.area {
         SweepArea::Box => [lo.x, hi.x, lo.y, hi.y],
-        SweepArea::TargetRegion => {
+        SweepArea::TargetRegion | SweepArea::TargetVolume => {
             let (tlo, thi) = sc.target_box();
             [
                 tlo.x.max(lo.x),
@@ -37,8 +37,18 @@ fn area(sc: &Scenario, f: usize) -> [f64; 4] {
 }
 
 /// The layer heights of UUV `i`: from its start height down in steps of `s` while
-/// above the next UUV's start (or, for the last UUV, the bottom).
+/// above the next UUV's start (or, for the last UUV, the bottom); with the
+/// `target-volume` area only those within s/2 of the target region's depths.
 fn layers(sc: &Scenario, f: usize, i: usize, s: f64) -> Vec<f64> {
+    let mut out = all_layers(sc, f, i, s);
+    if sc.baselines.area == SweepArea::TargetVolume {
+        let (tlo, thi) = sc.target_box();
+        out.retain(|z| (tlo.z - s / 2.0..=thi.z + s / 2.0).contains(z));
+    }
+    out
+}
+
+fn all_layers(sc: &Scenario, f: usize, i: usize, s: f64) -> Vec<f64> {
     let heights = sc.baselines.start_heights;
     let (lo, _) = sc.uuv_box(f);
     let mut out = Vec::new();
@@ -90,8 +100,11 @@ pub fn parallel_path(sc: &Scenario, f: usize, i: usize, s: f64) -> Vec<Vec3> {
     out
 }
 
-/// One expanding square at height z around `c`, as its corner points.
-fn square_layer(a: [f64; 4], c: [f64; 2], s: f64, z: f64) -> Vec<Vec3> {
+/// One expanding square at height z around `c`, as its corner points. The
+/// square grows until it passes the edge of the sweep area `a`; its corners
+/// are kept inside the UUV box `walls`, which the last leg may overshoot and
+/// a UUV cannot pass (it would wait at the wall for a corner beyond it).
+fn square_layer(a: [f64; 4], walls: [f64; 4], c: [f64; 2], s: f64, z: f64) -> Vec<Vec3> {
     let dirs = [(0.0, 1.0), (1.0, 0.0), (0.0, -1.0), (-1.0, 0.0)];
     let reach = (c[0] - a[0])
         .max(a[1] - c[0])
@@ -104,7 +117,11 @@ fn square_layer(a: [f64; 4], c: [f64; 2], s: f64, z: f64) -> Vec<Vec3> {
         let leg = s * (k / 2 + 1) as f64;
         x += dirs[k % 4].0 * leg;
         y += dirs[k % 4].1 * leg;
-        out.push(Vec3::new(x, y, z));
+        out.push(Vec3::new(
+            x.clamp(walls[0], walls[1]),
+            y.clamp(walls[2], walls[3]),
+            z,
+        ));
         k += 1;
     }
     out
@@ -113,6 +130,8 @@ fn square_layer(a: [f64; 4], c: [f64; 2], s: f64, z: f64) -> Vec<Vec3> {
 /// The extended-square search path of UUV `i` of formation `f` with spacing `s`.
 pub fn square_path(sc: &Scenario, f: usize, i: usize, s: f64) -> Vec<Vec3> {
     let a = area(sc, f);
+    let (lo, hi) = sc.uuv_box(f);
+    let walls = [lo.x, hi.x, lo.y, hi.y];
     let o = sc.formations[f].origin;
     let c = [
         o[0] + sc.baselines.square_start[0],
@@ -120,7 +139,7 @@ pub fn square_path(sc: &Scenario, f: usize, i: usize, s: f64) -> Vec<Vec3> {
     ];
     let mut out = Vec::new();
     for (k, z) in layers(sc, f, i, s).into_iter().enumerate() {
-        let mut layer = square_layer(a, c, s, z);
+        let mut layer = square_layer(a, walls, c, s, z);
         if k % 2 == 1 {
             layer.reverse();
         }
@@ -226,6 +245,12 @@ mod tests {
         assert_eq!(layers(&sc, 0, 0, 20.0), vec![-20.0, -40.0, -60.0]);
         assert_eq!(layers(&sc, 0, 1, 20.0), vec![-80.0, -100.0, -120.0, -140.0]);
         assert_eq!(layers(&sc, 0, 2, 20.0), vec![-160.0, -180.0, -200.0]);
+        let mut sc = sc;
+        sc.baselines.area = SweepArea::TargetVolume;
+        // The target region's depths are [−150, −50]: layers within 10 m of them.
+        assert_eq!(layers(&sc, 0, 0, 20.0), vec![-40.0, -60.0]);
+        assert_eq!(layers(&sc, 0, 1, 20.0), vec![-80.0, -100.0, -120.0, -140.0]);
+        assert_eq!(layers(&sc, 0, 2, 20.0), vec![-160.0]);
     }
 
     #[test]
@@ -245,5 +270,17 @@ mod tests {
         let legs: Vec<f64> = p.windows(2).take(6).map(|w| (w[1] - w[0]).norm()).collect();
         assert_eq!(legs, vec![20.0, 20.0, 40.0, 40.0, 60.0, 60.0]);
         assert_eq!(p[0], Vec3::new(100.0, 100.0, -20.0));
+    }
+
+    #[test]
+    fn a_square_over_the_whole_box_keeps_its_corners_inside() {
+        let mut sc = Scenario::default();
+        sc.baselines.area = SweepArea::Box;
+        let p = square_path(&sc, 0, 0, sc.baselines.dense_spacing);
+        assert!(p
+            .iter()
+            .all(|w| (0.0..=200.0).contains(&w.x) && (0.0..=200.0).contains(&w.y)));
+        // Every layer reaches the walls, so each flies on to the next layer.
+        assert!(p.iter().any(|w| w.x == 0.0) && p.iter().any(|w| w.z < -20.0));
     }
 }

@@ -81,10 +81,12 @@ pub(crate) struct Segment {
     pub last_value: Vec<f32>,
 }
 
+/// A rule's action (physical units) for one observation row.
+pub(crate) type Rule = Box<dyn Fn(&[f32]) -> Vec<f32> + Send + Sync>;
+
 /// The rule a learner clones, with the widths and bounds of its role.
 pub(crate) struct Teacher {
-    /// The rule's action (physical units) for one observation row.
-    pub rule: fn(&[f32]) -> Vec<f32>,
+    pub rule: Rule,
     pub obs_dim: usize,
     pub low: &'static [f32],
     pub high: &'static [f32],

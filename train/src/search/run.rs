@@ -12,7 +12,7 @@ use crate::ppo::{IterStats, Learner, PpoConfig, Segment, Spread, Teacher};
 use crate::report::{self, read_json, sha256_file, write_json, RunClock, RunFacts, Throughput};
 use crate::{RunOptions, TrainError};
 use hhma_agents::mission::{run_episode, EpisodeSpec};
-use hhma_agents::planner::{HomingEstimator, HomingPlanner, PlannerKind};
+use hhma_agents::planner::{HomingRules, PlannerKind};
 use hhma_agents::policy::{export_onnx, Backend, MlpPolicy, Policy, PolicyFiles, Role};
 use hhma_links::rng::stream;
 use hhma_sim::config::{Motion, Scenario};
@@ -22,12 +22,13 @@ use serde::{Deserialize, Serialize};
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::Instant;
 
-/// The `homing` rule of `role`, for cloning.
-fn teacher(role: Role) -> Teacher {
+/// The `homing` rule of `role` on the training scenario's formation, for cloning.
+fn teacher(role: Role, sc: &Scenario) -> Teacher {
+    let rules = HomingRules::new(sc, 0);
     Teacher {
         rule: match role {
-            Role::Estimating => |o| HomingEstimator::action(o).to_vec(),
-            _ => |o| HomingPlanner::action(o).to_vec(),
+            Role::Estimating => Box::new(move |o| rules.estimate(o).to_vec()),
+            _ => Box::new(move |o| rules.plan(o).to_vec()),
         },
         obs_dim: role.obs_dim(),
         low: role.action_low(),
@@ -78,14 +79,14 @@ impl RoleLearner {
     }
 
     /// This role's side of every environment's rollout as one segment each
-    /// (GAE runs per environment), then the update — or, while `cloning`,
-    /// the cloning of the `homing` rules.
+    /// (GAE runs per environment), then the update — or, given a `teacher`,
+    /// the cloning of its rule.
     fn learn(
         &mut self,
         cfg: &PpoConfig,
         rolls: &[EnvRollout],
         stats: &mut IterStats,
-        cloning: bool,
+        teacher: Option<&Teacher>,
     ) -> candle_core::Result<()> {
         let l = &self.learner;
         let segments = rolls
@@ -106,8 +107,7 @@ impl RoleLearner {
                 })
             })
             .collect::<candle_core::Result<Vec<_>>>()?;
-        let rules = cloning.then(|| teacher(self.role));
-        self.learner.learn(cfg, &segments, rules.as_ref(), stats)
+        self.learner.learn(cfg, &segments, teacher, stats)
     }
 
     fn state(&self) -> candle_core::Result<LearnerState> {
@@ -283,6 +283,7 @@ pub fn train(
         )
     };
     let buffer = cfg.ppo.buffer() as u64;
+    let (teach_e, teach_p) = (teacher(Role::Estimating, &sc), teacher(Role::Planning, &sc));
     while steps < cfg.total_steps {
         let cloning = steps < cfg.clone_steps;
         let lr = if cloning {
@@ -304,8 +305,9 @@ pub fn train(
             ..Default::default()
         };
         let t1 = Instant::now();
-        est.learn(&cfg.ppo, &rolls, &mut s.estimating, cloning)?;
-        plan.learn(&cfg.ppo, &rolls, &mut s.planning, cloning)?;
+        let (te, tp) = (cloning.then_some(&teach_e), cloning.then_some(&teach_p));
+        est.learn(&cfg.ppo, &rolls, &mut s.estimating, te)?;
+        plan.learn(&cfg.ppo, &rolls, &mut s.planning, tp)?;
         *net_e.write().map_err(config_error)? = est.sampler_net()?;
         *net_p.write().map_err(config_error)? = plan.sampler_net()?;
         let update_secs = t1.elapsed().as_secs_f64();
