@@ -44,7 +44,7 @@ impl Default for MissionConfig {
     fn default() -> Self {
         MissionConfig {
             dt: 1.0,
-            max_time: 4000.0,
+            max_time: 10000.0,
             success_distance: 10.0,
             motion: Motion::Kinematic,
             ideal_speed: 2.0,
@@ -115,6 +115,8 @@ pub struct BaselineConfig {
     pub parallel_start: [f64; 2],
     /// Start [x, y] of the expanding squares, relative to the formation origin. Paper: [100, 100].
     pub square_start: [f64; 2],
+    /// What each layer sweeps; the paper does not say. `box` (default) gives
+    /// the times closest to its Table II (README, "Results so far").
     pub area: SweepArea,
 }
 
@@ -126,7 +128,7 @@ impl Default for BaselineConfig {
             start_heights: [-20.0, -80.0, -160.0],
             parallel_start: [0.0, 0.0],
             square_start: [100.0, 100.0],
-            area: SweepArea::TargetRegion,
+            area: SweepArea::Box,
         }
     }
 }

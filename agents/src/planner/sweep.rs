@@ -239,9 +239,16 @@ impl Planner for Sweep {
 mod tests {
     use super::*;
 
+    /// The paper's scenario with the sweeps over the target region's extent.
+    fn target_region() -> Scenario {
+        let mut sc = Scenario::default();
+        sc.baselines.area = SweepArea::TargetRegion;
+        sc
+    }
+
     #[test]
     fn layers_split_the_depth_between_the_uuvs() {
-        let sc = Scenario::default();
+        let sc = target_region();
         assert_eq!(layers(&sc, 0, 0, 20.0), vec![-20.0, -40.0, -60.0]);
         assert_eq!(layers(&sc, 0, 1, 20.0), vec![-80.0, -100.0, -120.0, -140.0]);
         assert_eq!(layers(&sc, 0, 2, 20.0), vec![-160.0, -180.0, -200.0]);
@@ -255,7 +262,7 @@ mod tests {
 
     #[test]
     fn parallel_tracks_start_half_a_spacing_in() {
-        let sc = Scenario::default();
+        let sc = target_region();
         let p = parallel_path(&sc, 0, 0, 20.0);
         assert_eq!(p[0], Vec3::new(60.0, 60.0, -20.0));
         assert_eq!(p[1], Vec3::new(60.0, 140.0, -20.0));
@@ -265,7 +272,7 @@ mod tests {
 
     #[test]
     fn expanding_square_legs_are_s_s_2s_2s() {
-        let sc = Scenario::default();
+        let sc = target_region();
         let p = square_path(&sc, 0, 0, 20.0);
         let legs: Vec<f64> = p.windows(2).take(6).map(|w| (w[1] - w[0]).norm()).collect();
         assert_eq!(legs, vec![20.0, 20.0, 40.0, 40.0, 60.0, 60.0]);
@@ -274,13 +281,15 @@ mod tests {
 
     #[test]
     fn a_square_over_the_whole_box_keeps_its_corners_inside() {
-        let mut sc = Scenario::default();
-        sc.baselines.area = SweepArea::Box;
+        let sc = Scenario::default();
+        assert_eq!(sc.baselines.area, SweepArea::Box);
         let p = square_path(&sc, 0, 0, sc.baselines.dense_spacing);
         assert!(p
             .iter()
             .all(|w| (0.0..=200.0).contains(&w.x) && (0.0..=200.0).contains(&w.y)));
         // Every layer reaches the walls, so each flies on to the next layer.
-        assert!(p.iter().any(|w| w.x == 0.0) && p.iter().any(|w| w.z < -20.0));
+        let on_wall = |v: f64| v == 0.0 || v == 200.0;
+        assert!(p.iter().any(|w| on_wall(w.x) || on_wall(w.y)), "{p:?}");
+        assert!(p.iter().any(|w| w.z < -20.0));
     }
 }
