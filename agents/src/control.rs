@@ -90,10 +90,27 @@ impl MovingController for GeometricController {
     }
 }
 
-/// The moving policy π^M as a controller. Observation (the moving contract):
-/// ε = [x, y, z, θ, ψ], ν = [u, v, w, q, r] and η^MTP − η^U in the earth
-/// frame; the action is the body accelerations. A refused action brakes to
-/// rest instead (the geometric controller's hold).
+/// The moving policy's observation (contract 2, [`Role::Moving`]): pitch θ,
+/// body velocities ν = [u, v, w, q, r], and the vector to the MTP in the
+/// UUV's heading frame — ahead along ψ, to the left, and up. Nothing in it
+/// depends on where the UUV is or which way it faces, so one policy serves
+/// every formation and every part of a box; the trainer and every computer
+/// that runs π^M build it here.
+pub fn moving_observation(pose: &[f64; 5], vel: &[f64; 5], mtp: &Vec3) -> [f32; MOVING_OBS] {
+    let (dx, dy, dz) = (mtp.x - pose[0], mtp.y - pose[1], mtp.z - pose[2]);
+    let (sin, cos) = pose[4].sin_cos();
+    let ahead = cos * dx + sin * dy;
+    let left = -sin * dx + cos * dy;
+    let [u, v, w, q, r] = *vel;
+    [pose[3], u, v, w, q, r, ahead, left, dz].map(|x| x as f32)
+}
+
+/// Width of [`moving_observation`].
+pub const MOVING_OBS: usize = Role::Moving.obs_dim();
+
+/// The moving policy π^M as a controller on [`moving_observation`]; the action
+/// is the body accelerations. A refused action brakes to rest instead (the
+/// geometric controller's hold).
 pub struct PolicyController {
     actor: Box<dyn Actor>,
     guard: Guard,
@@ -108,21 +125,11 @@ impl PolicyController {
             brake,
         }
     }
-
-    /// The observation row for state `s` and target point `mtp`.
-    pub fn observation(s: &UuvSensors, mtp: &Vec3) -> [f32; 13] {
-        let rel = [mtp.x - s.pose[0], mtp.y - s.pose[1], mtp.z - s.pose[2]];
-        let mut obs = [0.0f32; 13];
-        for (o, v) in obs.iter_mut().zip(s.pose.iter().chain(&s.vel).chain(&rel)) {
-            *o = *v as f32;
-        }
-        obs
-    }
 }
 
 impl MovingController for PolicyController {
     fn accel(&mut self, s: &UuvSensors, mtp: &Vec3, _then: f64) -> [f64; 5] {
-        let obs = Self::observation(s, mtp);
+        let obs = moving_observation(&s.pose, &s.vel, mtp);
         match self.guard.check(&mut *self.actor, &obs) {
             Some(a) => std::array::from_fn(|k| a[k] as f64),
             None => self.brake.hold(s),
@@ -221,6 +228,46 @@ mod tests {
     }
 
     #[test]
+    fn the_moving_observation_ignores_position_and_heading() {
+        let pose = [40.0, 70.0, -60.0, 0.2, 0.7];
+        let vel = [1.0, -0.3, 0.2, 0.05, -0.1];
+        let mtp = Vec3::new(90.0, 20.0, -30.0);
+        let obs = moving_observation(&pose, &vel, &mtp);
+        // The MTP is 50 m east, 50 m south, 30 m up; the bow points 0.7 rad left of east.
+        let (s, c) = 0.7f64.sin_cos();
+        let want = [
+            0.2,
+            1.0,
+            -0.3,
+            0.2,
+            0.05,
+            -0.1,
+            50.0 * c - 50.0 * s,
+            -50.0 * s - 50.0 * c,
+            30.0,
+        ];
+        assert!(
+            obs.iter()
+                .zip(want)
+                .all(|(o, w)| (*o as f64 - w).abs() < 1e-5),
+            "{obs:?}"
+        );
+        // Move both 300 m east and 40 m down, and turn both by 2 rad about the vertical.
+        let turn = |x: f64, y: f64| {
+            let (s, c) = 2.0f64.sin_cos();
+            (c * x - s * y + 300.0, s * x + c * y)
+        };
+        let (px, py) = turn(pose[0], pose[1]);
+        let (mx, my) = turn(mtp.x, mtp.y);
+        let moved = [px, py, pose[2] - 40.0, pose[3], pose[4] + 2.0];
+        let again = moving_observation(&moved, &vel, &Vec3::new(mx, my, mtp.z - 40.0));
+        assert!(
+            obs.iter().zip(again).all(|(a, b)| (a - b).abs() < 1e-4),
+            "{obs:?} vs {again:?}"
+        );
+    }
+
+    #[test]
     fn a_refused_policy_action_brakes_instead() {
         use crate::actor::testing::Fixed;
         let lim = UuvLimits::default();
@@ -231,8 +278,8 @@ mod tests {
         let mut s = UuvState::at_rest(Vec3::new(10.0, 10.0, -10.0), 0.0);
         s.vel = [1.0, 0.0, 0.0, 0.0, 0.0];
         let goal = Vec3::new(50.0, 10.0, -10.0);
-        let obs = PolicyController::observation(&sensors(&s), &goal);
-        assert_eq!(&obs[10..], &[40.0, 0.0, 0.0]);
+        let obs = moving_observation(&s.pose, &s.vel, &goal);
+        assert_eq!(&obs[6..], &[40.0, 0.0, 0.0]);
         let good = vec![0.1, 0.0, 0.0, 0.0, 0.0];
         let mut c = PolicyController::new(Box::new(Fixed(Ok(good))), brake.clone());
         assert_eq!(

@@ -106,7 +106,7 @@ fn wrong_input_dimension_is_refused() {
         "{err}"
     );
     assert!(
-        err.to_string().contains("[N, 31], expected [N, 13]"),
+        err.to_string().contains("[N, 31], expected [N, 9]"),
         "{err}"
     );
 }
@@ -193,7 +193,7 @@ fn role_mismatch_with_the_slot_is_refused() {
         "{err}"
     );
     assert!(
-        err.to_string().contains("float32 [N, 13]"),
+        err.to_string().contains("float32 [N, 9]"),
         "states the slot's contract: {err}"
     );
 }
@@ -202,11 +202,15 @@ fn role_mismatch_with_the_slot_is_refused() {
 fn other_contract_version_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let (_, path) = exported(dir.path(), Role::Moving, 1);
-    edit_model(&path, |m| set_metadata(m, META_CONTRACT, Some("2")));
+    edit_model(&path, |m| set_metadata(m, META_CONTRACT, Some("1")));
     let err = load_err(&path, Role::Moving);
     assert!(
-        matches!(err, PolicyError::ContractVersion { found: Some(ref v), .. } if v == "2"),
+        matches!(err, PolicyError::ContractVersion { found: Some(ref v), .. } if v == "1"),
         "{err}"
+    );
+    assert!(
+        err.to_string().contains("retrain"),
+        "says how to fix it: {err}"
     );
 }
 
@@ -215,11 +219,7 @@ fn other_observation_layout_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let (_, path) = exported(dir.path(), Role::Moving, 1);
     edit_model(&path, |m| {
-        set_metadata(
-            m,
-            META_OBS_LAYOUT,
-            Some("u,v,w,q,r,x,y,z,theta,psi,dx,dy,dz"),
-        )
+        set_metadata(m, META_OBS_LAYOUT, Some("u,v,w,q,r,theta,ahead,left,up"))
     });
     let err = load_err(&path, Role::Moving);
     assert!(matches!(err, PolicyError::ObsLayout { .. }), "{err}");

@@ -2,8 +2,11 @@
 //! entry point and the reach evaluation.
 //!
 //! MDP as implemented:
-//! - Observation (13, `hhma.obs_layout` of the moving contract): ε = [x, y, z,
-//!   θ, ψ], ν = [u, v, w, q, r], and η^MTP − η^U in the earth frame.
+//! - Observation (9, `hhma.obs_layout` of the moving contract, built by
+//!   [`moving_observation`], the function the UUV computers run): pitch θ,
+//!   ν = [u, v, w, q, r], and η^MTP − η^U in the UUV's heading frame. The
+//!   paper's ε = [x, y, z, θ, ψ] also holds position and yaw; contract 2
+//!   drops them so the policy cannot tie itself to the training cube.
 //! - Action (5): body-axis accelerations in ±a_b (the contract's bounds).
 //! - Transition: [`UuvState::step`] with `dt` = 1 s (Table I).
 //! - Reward (Eq. 10): R = 0.9·R1 + 0.1·R2 + R3 with R1 = (d(t−1) − d(t))/u_max
@@ -27,7 +30,7 @@ use crate::ppo::{
 };
 use crate::report::{self, read_json, sha256_file, write_json, RunClock, RunFacts, Throughput};
 use crate::{RunOptions, TrainError};
-use hhma_agents::control::{GeometricController, MovingController};
+use hhma_agents::control::{moving_observation, GeometricController, MovingController};
 use hhma_agents::policy::{export_onnx, MlpPolicy, Role};
 use hhma_links::msg::UuvSensors;
 use hhma_links::rng::stream;
@@ -117,14 +120,8 @@ impl Env for MovingEnv {
     const ACTION_HIGH: &'static [f32] = Role::Moving.action_high();
 
     fn observe(&self, out: &mut [f32]) {
-        let p = self.uuv.position();
-        let rel = [self.mtp[0] - p.x, self.mtp[1] - p.y, self.mtp[2] - p.z];
-        for (o, v) in out
-            .iter_mut()
-            .zip(self.uuv.pose.iter().chain(&self.uuv.vel).chain(&rel))
-        {
-            *o = *v as f32;
-        }
+        let mtp = Vec3::from(self.mtp);
+        out.copy_from_slice(&moving_observation(&self.uuv.pose, &self.uuv.vel, &mtp));
     }
 
     fn step(&mut self, action: &[f32]) -> Transition {
@@ -459,7 +456,7 @@ fn card_md(r: &TrainReport) -> String {
     format!(
         "# Moving policy π^M — model card\n\n\
          - file: `{}` (sha256 `{}`)\n\
-         - role: moving (13 obs → 5 accelerations, contract of hhma-agents)\n\
+         - role: moving (9 obs → 5 accelerations, contract of hhma-agents)\n\
          {}\n\
          ## Evaluation ({} episodes, deterministic policy)\n\n\
          - reach rate (d < {} m within {} steps): {:.2} %\n\
@@ -503,13 +500,15 @@ pub fn evaluate_geometric(cfg: &MovingTrainConfig) -> EvalReport {
         |obs| {
             obs.chunks_exact(Role::Moving.obs_dim())
                 .flat_map(|row| {
+                    // The controller is as blind to position and yaw as the
+                    // observation: put the UUV at the origin facing +x.
                     let f = |k: usize| row[k] as f64;
                     let s = UuvSensors {
-                        pose: std::array::from_fn(f),
-                        vel: std::array::from_fn(|k| f(5 + k)),
+                        pose: [0.0, 0.0, 0.0, f(0), 0.0],
+                        vel: std::array::from_fn(|k| f(1 + k)),
                         kappa: [0.0; 4],
                     };
-                    let mtp = Vec3::new(f(0) + f(10), f(1) + f(11), f(2) + f(12));
+                    let mtp = Vec3::new(f(6), f(7), f(8));
                     c.accel(&s, &mtp, 0.0).map(|a| a as f32)
                 })
                 .collect()
@@ -531,11 +530,12 @@ mod tests {
         let mut e = env();
         for _ in 0..200 {
             e.reset();
-            let mut obs = [0.0f32; 13];
+            let p = e.uuv.position();
+            assert!((0.0..=200.0).contains(&p.x) && (-200.0..=0.0).contains(&p.z));
+            let mut obs = [0.0f32; 9];
             e.observe(&mut obs);
-            assert!((0.0..=200.0).contains(&obs[0]) && (-200.0..=0.0).contains(&obs[2]));
-            assert!(obs[3].abs() as f64 <= PI / 4.0 + 1e-6);
-            let d = (obs[10].powi(2) + obs[11].powi(2) + obs[12].powi(2)).sqrt();
+            assert!(obs[0].abs() as f64 <= PI / 4.0 + 1e-6);
+            let d = (obs[6].powi(2) + obs[7].powi(2) + obs[8].powi(2)).sqrt();
             assert!(d >= 1.0);
         }
     }

@@ -117,11 +117,11 @@ fn the_exported_policy_computes_the_trainers_action() {
     }
     let policy = t.policy(Role::Moving).unwrap();
     let mut rng = hhma_links::rng::stream(11, "test.obs", 0);
-    let mut obs = vec![0.0f32; 64 * 13];
+    let width = Role::Moving.obs_dim();
+    let mut obs = vec![0.0f32; 64 * width];
     for (i, o) in obs.iter_mut().enumerate() {
-        let scale = [
-            200.0, 200.0, 200.0, 0.8, 3.1, 2.0, 2.0, 2.0, 0.5, 0.5, 300.0, 300.0, 300.0,
-        ][i % 13];
+        // theta, u, v, w, q, r, then the MTP vector (ahead, left, up).
+        let scale = [0.8, 2.0, 2.0, 2.0, 0.5, 0.5, 300.0, 300.0, 300.0][i % width];
         *o = rng.random_range(-scale..scale);
     }
     let ours = t.deterministic_action(&obs).unwrap();
@@ -147,13 +147,13 @@ fn the_exported_policy_computes_the_trainers_action() {
     let model = tract_onnx::onnx()
         .model_for_path(&path)
         .unwrap()
-        .with_input_fact(0, f32::fact([64, 13]).into())
+        .with_input_fact(0, f32::fact([64, width]).into())
         .unwrap()
         .into_optimized()
         .unwrap()
         .into_runnable()
         .unwrap();
-    let input = tract_ndarray::Array2::from_shape_vec((64, 13), obs).unwrap();
+    let input = tract_ndarray::Array2::from_shape_vec((64, width), obs).unwrap();
     let out = model.run(tvec!(Tensor::from(input).into_tvalue())).unwrap();
     let onnx: Vec<f32> = out[0]
         .to_plain_array_view::<f32>()

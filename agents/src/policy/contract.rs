@@ -24,7 +24,11 @@ pub const META_CONTRACT: &str = "hhma.contract";
 pub const META_OBS_LAYOUT: &str = "hhma.obs_layout";
 /// The contract version this runtime implements; bumped on any change of
 /// names, shapes, layouts or units so old files are refused, not misread.
-pub const CONTRACT_VERSION: &str = "1";
+pub const CONTRACT_VERSION: &str = "2";
+/// What to do with a file of an older contract, quoted by the load error.
+pub const RETRAIN_HINT: &str = "contract 1 policies saw π^M positions in the earth frame; \
+retrain with `hhma train moving` / `hhma train search` or re-export with the new layouts \
+(docs/architecture.md#policy-contract)";
 
 /// The three policies of the paper's mission division (Sec. IV).
 ///
@@ -43,7 +47,10 @@ pub enum Role {
     Planning,
 }
 
-const MOVING_LAYOUT: &str = "x,y,z,theta,psi,u,v,w,q,r,dx,dy,dz";
+/// π^M: pitch, body velocities, and the MTP vector in the heading frame
+/// (`ahead` along ψ, `left` of it, `up`), so nothing depends on the UUV's
+/// position or heading ([`crate::control::moving_observation`]).
+const MOVING_LAYOUT: &str = "theta,u,v,w,q,r,ahead,left,up";
 const ESTIMATING_LAYOUT: &str = "x1,y1,z1,theta1,psi1,beta1,sx1,sy1,sz1,\
 x2,y2,z2,theta2,psi2,beta2,sx2,sy2,sz2,\
 x3,y3,z3,theta3,psi3,beta3,sx3,sy3,sz3,\
@@ -89,7 +96,7 @@ impl Role {
     /// Width of one observation row.
     pub const fn obs_dim(self) -> usize {
         match self {
-            Role::Moving => 13,
+            Role::Moving => 9,
             Role::Estimating => 31,
             Role::Planning => 34,
         }
@@ -108,11 +115,26 @@ impl Role {
     /// (positions in m, angles in rad, velocities in m/s and rad/s; `beta` is
     /// the detection flag and `sx, sy, sz` the sonar's target fix, `ox, oy, oz, r`
     /// the estimated target sphere). Suffixes 1..3 number the formation's UUVs.
+    /// The frame of every position is [`Role::frame`].
     pub const fn obs_layout(self) -> &'static str {
         match self {
             Role::Moving => MOVING_LAYOUT,
             Role::Estimating => ESTIMATING_LAYOUT,
             Role::Planning => PLANNING_LAYOUT,
+        }
+    }
+
+    /// The frame the positions of this role's observation and action are in.
+    pub const fn frame(self) -> &'static str {
+        match self {
+            Role::Moving => {
+                "the MTP vector in the UUV's heading frame (ahead along the yaw ψ, left, up); \
+                 no absolute position"
+            }
+            Role::Estimating | Role::Planning => {
+                "the formation frame: x, y from the formation's origin, z the depth (≤ 0); \
+                 actions in the same frame, inside the formation's 200 m cube"
+            }
         }
     }
 
@@ -201,11 +223,12 @@ impl fmt::Display for Contract {
             f,
             "a {r} policy (contract {CONTRACT_VERSION}) takes input `{INPUT_NAME}` float32 [N, {}] ({}) \
              and returns output `{OUTPUT_NAME}` float32 [N, {}] ({}), with metadata {META_ROLE}={r}, \
-             {META_CONTRACT}={CONTRACT_VERSION}, {META_OBS_LAYOUT}",
+             {META_CONTRACT}={CONTRACT_VERSION}, {META_OBS_LAYOUT}; positions in {}",
             r.obs_dim(),
             r.obs_layout(),
             r.act_dim(),
             r.action_layout(),
+            r.frame(),
         )
     }
 }

@@ -281,7 +281,7 @@ impl TensorSig {
         matches!(self.shape.as_deref(), Some([Dim::Symbol(_) | Dim::Unknown, Dim::Fixed(w)]) if *w == width as i64)
     }
 
-    /// The declared shape, e.g. `[N, 13]`, or `unknown`.
+    /// The declared shape, e.g. `[N, 9]`, or `unknown`.
     pub fn shape_string(&self) -> String {
         match &self.shape {
             None => "unknown".to_string(),
