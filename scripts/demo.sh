@@ -14,7 +14,7 @@ hhma="$CARGO_TARGET_DIR/debug/hhma"
 # The rehearsal: the sim and five vehicle processes (UAV, USV, three UUVs) over
 # Zenoh on loopback, in lockstep, the USV and UUVs running the shipped policies.
 "$hhma" run --config configs/paper.toml --planner rl --seed 1 --out out/demo
-# Table II: the shipped policies, our homing rules, the paper's four sweeps and
+# Table II under the paper's protocol: the shipped policies, our homing rules, the paper's four sweeps and
 # the oracle on 200 seeded episodes each, beside the paper's published figures.
-"$hhma" eval --config configs/paper.toml --planner all --episodes 200 --out out/demo-eval
+"$hhma" eval --config configs/paper.toml --protocol paper --planner all --episodes 200 --out out/demo-eval
 echo "picture: out/demo/trajectory.png; tables: out/demo-eval/eval.csv, out/demo-eval/eval.json"

@@ -1,0 +1,75 @@
+#!/usr/bin/env bash
+# The generalisation table: rl, homing, oracle and the best sweep (the dense
+# extended square: the highest success of the paper's four on its scenario,
+# kinematic) on scenarios
+# beyond the paper's one (two formations, other sonar ranges, a drifting
+# target, degraded links), N episodes per cell, kinematic motion.
+#
+#   bash scripts/generalisation.sh [HHMA_BINARY] [N] [N_SWEEP] [OUT_DIR]
+#
+# rl, homing and oracle run N episodes per cell (default 1000) with a 1000 s
+# limit; the sweep, whose episodes are 20-100x longer, N_SWEEP (default 200)
+# with the scenario's limit. Prints a Markdown table (and writes
+# OUT_DIR/generalisation.md and .json): per cell each planner's success rate
+# and mean search time, rl's time over the oracle's, and whether rl meets the
+# target (success >= 99 %, or the oracle's own rate if lower, and mean time
+# <= 1.5x the oracle's).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+hhma="${1:-${CARGO_TARGET_DIR:-$HOME/.cache/hhma-target}/debug/hhma}"
+episodes="${2:-1000}"
+sweep_episodes="${3:-200}"
+out="${4:-out/generalisation}"
+[ -x "$hhma" ] || { echo "error: no hhma binary at '$hhma' (build it, or pass its path)" >&2; exit 1; }
+mkdir -p "$out"
+# name|flags
+cells=(
+    "paper.toml|--config configs/paper.toml"
+    "two-formations.toml|--config configs/two-formations.toml"
+    "sonar 40 m|--set sonar.range=40"
+    "sonar 80 m|--set sonar.range=80"
+    "drift 0.5 m/s|--set target.drift_speed=0.5"
+    "drift 1 m/s|--set target.drift_speed=1"
+    "links lossy|--links lossy"
+    "links harsh|--links harsh"
+)
+for cell in "${cells[@]}"; do
+    name="${cell%%|*}"
+    read -r -a flags <<< "${cell#*|}"
+    dir="$out/$(echo "$name" | tr -c 'a-z0-9.\n' '-')"
+    echo "generalisation: $name ($episodes episodes of rl, homing, oracle; $sweep_episodes of the sweep)" >&2
+    "$hhma" eval "${flags[@]}" --planner rl,homing,oracle --episodes "$episodes" --max-time 1000 \
+        --motion kinematic --json --out "$dir" | tail -n 1 > "$dir.json"
+    "$hhma" eval "${flags[@]}" --planner dense-extended-square --episodes "$sweep_episodes" \
+        --motion kinematic --json --out "$dir-sweep" | tail -n 1 > "$dir-sweep.json"
+done
+python3 - "$out" "${cells[@]}" <<'EOF'
+import json, sys
+out, cells = sys.argv[1], sys.argv[2:]
+rows, doc = [], []
+def slug(name):
+    return "".join(c if c in "abcdefghijklmnopqrstuvwxyz0123456789." else "-" for c in name)
+for cell in cells:
+    name, flags = cell.split("|", 1)
+    stats = {p["planner"]: p
+             for part in ("", "-sweep")
+             for p in json.load(open(f"{out}/{slug(name)}{part}.json"))["planners"]}
+    best = stats["dense-extended-square"]
+    rl, oracle = stats["rl"], stats["oracle"]
+    ratio = rl["mean_success_time_s"] / oracle["mean_success_time_s"]
+    need = min(0.99, oracle["success_rate"])
+    met = rl["success_rate"] >= need and ratio <= 1.5
+    fig = lambda s: f'{100 * s["success_rate"]:.1f} % / {s["mean_success_time_s"]:.1f} s'
+    rows.append(f'| {name} | {fig(rl)} | {fig(stats["homing"])} | {fig(oracle)} | '
+                f'{fig(best)} | {ratio:.2f} | {"yes" if met else "no"} |')
+    doc.append({"cell": name, "flags": flags, "planners": list(stats.values()),
+                "rl_time_over_oracle": ratio, "target_met": met})
+table = "\n".join([
+    "| cell | rl | homing | oracle | dense extended square | rl time / oracle | target met |",
+    "|---|---:|---:|---:|---:|---:|---|",
+    *rows,
+])
+print(table)
+open(f"{out}/generalisation.md", "w").write(table + "\n")
+json.dump(doc, open(f"{out}/generalisation.json", "w"), indent=1)
+EOF
