@@ -355,6 +355,50 @@ fn cloning_the_homing_rules_fits_them() {
     assert!(rate >= 0.8, "success {rate} after cloning");
 }
 
+/// `--train-config` overlays the preset key by key (what it leaves out keeps
+/// the preset's value, the card records what was in force) and refuses an
+/// unknown key with the file's name.
+#[test]
+fn a_training_config_file_sets_single_keys_and_refuses_unknown_ones() {
+    let d = scratch("train-config");
+    let file = d.join("moving.toml");
+    std::fs::write(&file, "seed = 4\n[env]\nepisode_cap = 50\n").unwrap();
+    let out = d.join("run");
+    assert_ok(&hhma(&[
+        "train",
+        "moving",
+        "--train-config",
+        file.to_str().unwrap(),
+        "--steps",
+        "1024",
+        "--envs",
+        "2",
+        "--eval-episodes",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let card: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("card.json")).unwrap()).unwrap();
+    assert_eq!(card["config"]["seed"], 4);
+    assert_eq!(card["config"]["env"]["episode_cap"], 50);
+    assert_eq!(
+        card["config"]["env"]["terminal_distance"], 1.0,
+        "kept from the preset"
+    );
+    let bad = d.join("bad.toml");
+    std::fs::write(&bad, "[rewards]\nfound_bonus = 1.0\nsurprise = 2.0\n").unwrap();
+    let out = hhma(&[
+        "train",
+        "search",
+        "--train-config",
+        bad.to_str().unwrap(),
+        "--out",
+        d.join("never").to_str().unwrap(),
+    ]);
+    assert_usage_error(&out, &["bad.toml", "surprise"]);
+}
+
 #[test]
 fn training_with_an_unknown_link_preset_is_a_usage_error() {
     let d = scratch("links");

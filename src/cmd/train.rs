@@ -6,6 +6,7 @@ use anyhow::Result;
 use clap::ValueEnum;
 use hhma_node::usage;
 use hhma_sim::config::Scenario;
+use hhma_train::config_file::PresetConfig;
 use hhma_train::moving::{MovingTrainConfig, Preset};
 use hhma_train::{moving, search, RunOptions};
 use std::path::PathBuf;
@@ -38,10 +39,17 @@ pub struct Args {
     /// Environments stepped together (default: the preset's).
     #[arg(long)]
     envs: Option<usize>,
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
+    /// Seed of the run's streams (default: the preset's or the file's, 1).
+    #[arg(long)]
+    seed: Option<u64>,
     #[arg(long, value_enum, default_value = "default")]
     preset: PresetArg,
+    /// Training settings (TOML) over the preset: any key of the card's
+    /// `config`, e.g. `[rewards]` then `found_bonus = 0.0`; a `preset` key in
+    /// the file overrides `--preset`, unknown keys are refused. Flags given
+    /// beside it win over the file.
+    #[arg(long)]
+    train_config: Option<PathBuf>,
     /// Train over a link preset: a name in configs/links/ (ideal, paper,
     /// lossy, harsh, physical) or a TOML file (search only).
     #[arg(long)]
@@ -62,6 +70,18 @@ pub struct Args {
     /// Output directory.
     #[arg(long)]
     out: PathBuf,
+}
+
+/// The preset's values, or `--train-config` over them, then `--seed`.
+fn config<C: PresetConfig>(a: &Args, preset: Preset) -> Result<C> {
+    let mut cfg = match &a.train_config {
+        Some(file) => C::load(file, preset).map_err(usage)?,
+        None => C::from_preset(preset),
+    };
+    if let Some(seed) = a.seed {
+        *cfg.seed_mut() = seed;
+    }
+    Ok(cfg)
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -92,9 +112,8 @@ pub fn run(a: Args) -> Result<()> {
                     "--clone-steps applies to `hhma train search` only: π^M has no teacher",
                 ));
             }
-            let mut cfg = MovingTrainConfig::preset(preset);
+            let mut cfg: MovingTrainConfig = config(&a, preset)?;
             cfg.env.limits = sc.uuv.clone();
-            cfg.seed = a.seed;
             cfg.total_steps = a.steps.unwrap_or(cfg.total_steps);
             cfg.ppo.n_envs = a.envs.unwrap_or(cfg.ppo.n_envs);
             cfg.eval_episodes = a.eval_episodes.unwrap_or(cfg.eval_episodes);
@@ -116,8 +135,7 @@ pub fn run(a: Args) -> Result<()> {
             );
         }
         What::Search => {
-            let mut cfg = search::SearchTrainConfig::preset(preset);
-            cfg.seed = a.seed;
+            let mut cfg: search::SearchTrainConfig = config(&a, preset)?;
             cfg.total_steps = a.steps.unwrap_or(cfg.total_steps);
             cfg.ppo.n_envs = a.envs.unwrap_or(cfg.ppo.n_envs);
             cfg.eval_episodes = a.eval_episodes.unwrap_or(cfg.eval_episodes);

@@ -48,6 +48,7 @@
 //! sequential in a fixed order; the same config and seed give the same ONNX
 //! bytes (tested), and a resumed run continues bit-identically (tested).
 
+pub mod config_file;
 pub mod moving;
 pub mod net;
 pub mod norm;

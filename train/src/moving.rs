@@ -25,6 +25,7 @@
 //!   ±`init_speed_frac`/2·v_b (a UUV handed a new MTP is usually already
 //!   moving); MTP uniform in the same cube, redrawn while closer than 1 m.
 
+use crate::config_file::PresetConfig;
 use crate::ppo::{
     evaluate, Checkpoint, Env, EvalReport, IterStats, PpoConfig, Trainer, Transition,
 };
@@ -250,26 +251,6 @@ impl MovingTrainConfig {
         }
     }
 
-    /// Parses a TOML config; keys left out keep the values of the preset the
-    /// file names (`preset = "paper" | "default"`, default "default").
-    pub fn from_toml(text: &str) -> Result<Self, TrainError> {
-        let table: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| TrainError::Config(e.to_string()))?;
-        let preset = match table.get("preset") {
-            None => Preset::Default,
-            Some(v) => v
-                .clone()
-                .try_into()
-                .map_err(|e: toml::de::Error| TrainError::Config(format!("preset: {e}")))?,
-        };
-        let mut base = toml::Table::try_from(Self::preset(preset))
-            .map_err(|e| TrainError::Config(e.to_string()))?;
-        merge(&mut base, table);
-        base.try_into()
-            .map_err(|e: toml::de::Error| TrainError::Config(e.to_string()))
-    }
-
     /// Training environments: env `e` draws from stream ("train.moving.env", e).
     pub fn train_envs(&self) -> Vec<MovingEnv> {
         (0..self.ppo.n_envs)
@@ -290,16 +271,13 @@ impl MovingTrainConfig {
     }
 }
 
-/// Overlays `over` onto `base`, table by table, so a config file may set one
-/// nested key without repeating its siblings.
-fn merge(base: &mut toml::Table, over: toml::Table) {
-    for (k, v) in over {
-        match (base.get_mut(&k), v) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
-            (_, v) => {
-                base.insert(k, v);
-            }
-        }
+impl PresetConfig for MovingTrainConfig {
+    fn from_preset(preset: Preset) -> Self {
+        MovingTrainConfig::preset(preset)
+    }
+
+    fn seed_mut(&mut self) -> &mut u64 {
+        &mut self.seed
     }
 }
 
@@ -581,14 +559,17 @@ mod tests {
 
     #[test]
     fn toml_overrides_keep_the_preset_for_the_rest() {
-        let c = MovingTrainConfig::from_toml("preset = \"paper\"\nseed = 9\n[ppo]\nlr = 0.001\n")
-            .unwrap();
+        let c = MovingTrainConfig::from_toml(
+            "preset = \"paper\"\nseed = 9\n[ppo]\nlr = 0.001\n",
+            Preset::Default,
+        )
+        .unwrap();
         let mut want = MovingTrainConfig::preset(Preset::Paper);
         want.seed = 9;
         want.ppo.lr = 0.001;
         assert_eq!(c, want);
         assert!(
-            MovingTrainConfig::from_toml("[ppo]\nlearning_rate = 1.0\n").is_err(),
+            MovingTrainConfig::from_toml("[ppo]\nlearning_rate = 1.0\n", Preset::Default).is_err(),
             "unknown keys are refused"
         );
     }

@@ -126,6 +126,16 @@ pub struct SearchTrainConfig {
     pub clone_lr: f64,
 }
 
+impl crate::config_file::PresetConfig for SearchTrainConfig {
+    fn from_preset(preset: Preset) -> Self {
+        SearchTrainConfig::preset(preset)
+    }
+
+    fn seed_mut(&mut self) -> &mut u64 {
+        &mut self.seed
+    }
+}
+
 impl SearchTrainConfig {
     /// The values of `preset`: `paper` is Table I's PPO settings and the
     /// rewards as printed (uncapped spread, no success bonus); `default` is
