@@ -7,9 +7,9 @@ cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/hhma-target}"
 command -v cargo >/dev/null || { echo "error: cargo not found: install Rust (https://rustup.rs)" >&2; exit 1; }
 if [ -f scripts/setup-python.sh ]; then bash scripts/setup-python.sh; fi
-# The dev profile (dependencies optimised), built exactly as the test command
-# builds it, so that the README's two commands share one build.
-cargo test --workspace --locked --no-run --quiet
+# The binaries the demo runs, in the dev profile (dependencies optimised) and
+# without tract (ONNX Runtime runs the policies): the shortest cold build.
+cargo build --locked --bins --quiet
 hhma="$CARGO_TARGET_DIR/debug/hhma"
 # The rehearsal: the sim and five vehicle processes (UAV, USV, three UUVs) over
 # Zenoh on loopback, in lockstep, the USV and UUVs running the shipped policies.

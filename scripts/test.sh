@@ -8,5 +8,8 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/hhma-target}"
 command -v cargo >/dev/null || { echo "error: cargo not found: install Rust (https://rustup.rs)" >&2; exit 1; }
 if [ -f scripts/setup-python.sh ]; then bash scripts/setup-python.sh; fi
 cargo fmt --all -- --check
+# Both builds: the default one (ONNX Runtime only) and the one with tract,
+# the pure-Rust fallback engine, which the tests check against ONNX Runtime.
 cargo clippy --workspace --all-targets --locked -- -D warnings
-cargo test --workspace --locked
+cargo clippy --workspace --all-targets --locked --features hhma-agents/tract -- -D warnings
+cargo test --workspace --locked --features hhma-agents/tract

@@ -44,7 +44,7 @@ fn bench_backend(c: &mut Criterion, backend: Backend) {
 fn main() {
     let Ok(name) = std::env::var(BACKEND_ENV) else {
         let exe = std::env::current_exe().expect("own executable");
-        for backend in [Backend::OnnxRuntime, Backend::Tract] {
+        for &backend in Backend::BUILT {
             let status = Command::new(&exe)
                 .args(std::env::args_os().skip(1))
                 .env(BACKEND_ENV, backend.to_string())

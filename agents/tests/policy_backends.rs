@@ -3,6 +3,8 @@
 //!
 //! `ort` fixes its backend once per process, so the test runs itself twice
 //! as a worker process per backend and compares what the workers wrote.
+//! Built with the `tract` feature only (the README's test command has it).
+#![cfg(feature = "tract")]
 
 mod policy_support;
 

@@ -27,7 +27,11 @@ fn inspect_reports_contract_parameters_and_backend_agreement() {
                 *max_abs_diff <= 1e-5 * 200.0,
                 "1e-5 of the 200 m action scale: {report}"
             ),
-            CrossCheck::Unavailable(why) => assert_eq!(report.backend, Backend::Tract, "{why}"),
+            // Only one engine: tract runs the batch, or tract is not built.
+            CrossCheck::Unavailable(why) => assert!(
+                report.backend == Backend::Tract || !cfg!(feature = "tract"),
+                "{why}"
+            ),
         }
         let text = report.to_string();
         for needle in [

@@ -5,12 +5,12 @@
 mod policy_support;
 
 use hhma_agents::policy::contract::{META_CONTRACT, META_OBS_LAYOUT, META_ROLE};
-use hhma_agents::policy::{active_backend, Backend, Policy, PolicyError, Role};
-use policy_support::{edit_model, exported, max_rel_diff, set_metadata};
-use tract_onnx::pb::{
+use hhma_agents::policy::pb::{
     tensor_proto::DataType, tensor_shape_proto::dimension::Value as DimValue, type_proto,
     ValueInfoProto,
 };
+use hhma_agents::policy::{active_backend, Backend, Policy, PolicyError, Role};
+use policy_support::{edit_model, exported, max_rel_diff, set_metadata};
 
 fn load_err(path: &std::path::Path, role: Role) -> PolicyError {
     match Policy::load(path, role, Backend::Auto) {

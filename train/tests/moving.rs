@@ -1,6 +1,6 @@
 //! Short moving-policy runs: artifacts, determinism, resume, export fidelity.
 
-use hhma_agents::policy::Role;
+use hhma_agents::policy::{Backend, Policy, Role};
 use hhma_train::moving::{train, MovingTrainConfig, Preset, ONNX_FILE};
 use hhma_train::ppo::{Env, Trainer};
 use hhma_train::RunOptions;
@@ -139,31 +139,16 @@ fn the_exported_policy_computes_the_trainers_action() {
         worst(&deployed)
     );
 
-    // The file itself, run by tract.
-    use tract_onnx::prelude::*;
+    // The file itself, run by the process's ONNX engine.
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("m.onnx");
     hhma_agents::policy::export_onnx(&policy, &path, &[]).unwrap();
-    let model = tract_onnx::onnx()
-        .model_for_path(&path)
-        .unwrap()
-        .with_input_fact(0, f32::fact([64, width]).into())
-        .unwrap()
-        .into_optimized()
-        .unwrap()
-        .into_runnable()
-        .unwrap();
-    let input = tract_ndarray::Array2::from_shape_vec((64, width), obs).unwrap();
-    let out = model.run(tvec!(Tensor::from(input).into_tvalue())).unwrap();
-    let onnx: Vec<f32> = out[0]
-        .to_plain_array_view::<f32>()
-        .unwrap()
-        .iter()
-        .copied()
-        .collect();
+    let mut engine = Policy::load(&path, Role::Moving, Backend::Auto).unwrap();
+    let onnx = engine.run(&obs, 64).unwrap();
     assert!(
         worst(&onnx) <= 1e-5,
-        "ONNX via tract: max |Δaction| = {}",
+        "ONNX file on {}: max |Δaction| = {}",
+        engine.backend(),
         worst(&onnx)
     );
 }

@@ -8,17 +8,12 @@
 use std::fmt;
 use std::path::Path;
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-use tract_onnx::pb::ModelProto;
-use tract_onnx::prelude::{
-    tract_ndarray, tvec, Framework, InferenceModelExt, IntoRunnable, Tensor,
-};
-
 use super::contract::Role;
 use super::model::{self, ModelInfo};
 use super::runtime::{Backend, Policy};
 use super::PolicyError;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 /// Rows in the inspection batch.
 pub const INSPECT_ROWS: usize = 64;
@@ -66,11 +61,7 @@ pub fn inspect(path: impl AsRef<Path>) -> Result<InspectReport, PolicyError> {
         .filter(|a| role.check_action(a).is_err())
         .count();
     let cross_check = match policy.backend() {
-        Backend::OnnxRuntime => {
-            let reference = run_tract_directly(path, &proto, role, &obs)?;
-            let max_abs_diff = actions.iter().zip(&reference).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
-            CrossCheck::Compared { against: Backend::Tract, max_abs_diff }
-        }
+        Backend::OnnxRuntime => second_opinion(path, role, &obs, &actions)?,
         other => CrossCheck::Unavailable(format!(
             "this process runs policies on {other}; ONNX Runtime is not loaded (see scripts/setup-python.sh or ORT_DYLIB_PATH)"
         )),
@@ -91,21 +82,25 @@ fn inspection_batch(role: Role) -> Vec<f32> {
         .collect()
 }
 
-/// tract without `ort` in between: the process's `ort` API is ONNX Runtime
-/// here, and tract's own API gives the independent second opinion.
-fn run_tract_directly(
+/// The batch on tract without `ort` in between: the process's `ort` API is
+/// ONNX Runtime here, and tract's own API gives the independent second opinion.
+#[cfg(feature = "tract")]
+fn second_opinion(
     path: &Path,
-    proto: &ModelProto,
     role: Role,
     obs: &[f32],
-) -> Result<Vec<f32>, PolicyError> {
+    actions: &[f32],
+) -> Result<CrossCheck, PolicyError> {
+    use tract_onnx::prelude::{
+        tract_ndarray, tvec, Framework, InferenceModelExt, IntoRunnable, Tensor,
+    };
     let failed = |e: tract_onnx::prelude::TractError| PolicyError::Inference {
         path: path.to_path_buf(),
         backend: Backend::Tract,
         message: format!("{e:#}"),
     };
     let plan = tract_onnx::onnx()
-        .model_for_proto_model(proto)
+        .model_for_path(path)
         .and_then(|m| m.into_optimized())
         .and_then(|m| m.into_runnable())
         .map_err(failed)?;
@@ -115,7 +110,24 @@ fn run_tract_directly(
         .into();
     let outputs = plan.run(tvec!(input.into())).map_err(failed)?;
     let view = outputs[0].try_as_plain_ram().map_err(failed)?;
-    Ok(view.as_slice::<f32>().map_err(failed)?.to_vec())
+    let reference = view.as_slice::<f32>().map_err(failed)?;
+    let max_abs_diff = actions
+        .iter()
+        .zip(reference)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f32::max);
+    Ok(CrossCheck::Compared {
+        against: Backend::Tract,
+        max_abs_diff,
+    })
+}
+
+/// Without the `tract` feature there is no second engine to ask.
+#[cfg(not(feature = "tract"))]
+fn second_opinion(_: &Path, _: Role, _: &[f32], _: &[f32]) -> Result<CrossCheck, PolicyError> {
+    Ok(CrossCheck::Unavailable(
+        super::runtime::TRACT_NOT_BUILT.into(),
+    ))
 }
 
 impl fmt::Display for InspectReport {

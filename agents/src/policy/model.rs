@@ -1,7 +1,7 @@
 //! Reading a policy file and checking it against its role's contract.
 //!
 //! Validation works on the model proto itself (the prost types of
-//! `tract-onnx`), not on a backend session: it gives the same verdict and the
+//! `onnx-proto`), not on a backend session: it gives the same verdict and the
 //! same message on ONNX Runtime and tract, and it runs before any native code
 //! sees the file.
 
@@ -9,11 +9,11 @@ use std::collections::HashSet;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use prost::Message;
-use tract_onnx::pb::{
+use onnx_proto::{
     tensor_proto::DataType, tensor_shape_proto::dimension::Value as DimValue, type_proto,
     ModelProto, ValueInfoProto,
 };
+use prost::Message;
 
 use super::contract::{
     Role, CONTRACT_VERSION, INPUT_NAME, META_CONTRACT, META_OBS_LAYOUT, META_ROLE, OUTPUT_NAME,

@@ -16,7 +16,8 @@ use super::PolicyError;
 /// Which inference engine runs policies in this process.
 ///
 /// ONNX Runtime is the engine deployments use; tract (pure Rust, via
-/// `ort-tract`) needs no native library and is the fallback. `ort` keeps one
+/// `ort-tract`, in builds with the `tract` feature) needs no native library
+/// and is the fallback. `ort` keeps one
 /// API and one environment per process, so the choice is made once, by the
 /// first policy loaded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -30,6 +31,13 @@ pub enum Backend {
 }
 
 impl Backend {
+    /// The engines this build can run (tract needs the `tract` feature).
+    pub const BUILT: &'static [Backend] = if cfg!(feature = "tract") {
+        &[Backend::OnnxRuntime, Backend::Tract]
+    } else {
+        &[Backend::OnnxRuntime]
+    };
+
     /// The name used on command lines and in logs.
     pub const fn name(self) -> &'static str {
         match self {
@@ -126,6 +134,20 @@ fn init_onnxruntime() -> Result<(Runtime, String), PolicyError> {
     ))
 }
 
+#[cfg(not(feature = "tract"))]
+fn init_tract() -> Result<(Runtime, String), PolicyError> {
+    Err(PolicyError::BackendUnavailable {
+        requested: Backend::Tract,
+        reason: TRACT_NOT_BUILT.into(),
+    })
+}
+
+/// Why tract cannot run in a build without the `tract` feature.
+#[cfg(not(feature = "tract"))]
+pub(super) const TRACT_NOT_BUILT: &str =
+    "this build has no tract engine (rebuild with `--features hhma-agents/tract`)";
+
+#[cfg(feature = "tract")]
 fn init_tract() -> Result<(Runtime, String), PolicyError> {
     let unavailable = |reason: String| PolicyError::BackendUnavailable {
         requested: Backend::Tract,

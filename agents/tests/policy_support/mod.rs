@@ -4,9 +4,9 @@
 
 use std::path::{Path, PathBuf};
 
+use hhma_agents::policy::pb::ModelProto;
 use hhma_agents::policy::{export_onnx, MlpPolicy, Role};
 use prost::Message;
-use tract_onnx::pb::ModelProto;
 
 /// Hidden widths of the fixture policies: the trainer's default size.
 pub const HIDDEN: [usize; 2] = [64, 64];
@@ -37,7 +37,7 @@ pub fn set_metadata(model: &mut ModelProto, key: &str, value: Option<&str>) {
     if let Some(value) = value {
         model
             .metadata_props
-            .push(tract_onnx::pb::StringStringEntryProto {
+            .push(hhma_agents::policy::pb::StringStringEntryProto {
                 key: key.into(),
                 value: value.into(),
             });
