@@ -44,6 +44,9 @@ enum Cmd {
     Inspect(cmd::inspect::Args),
     /// Train policies offline: `moving` (PPO) or `search` (MPRL: estimating + planning).
     Train(cmd::train::Args),
+    /// One echo process of `hhma bench`'s Zenoh floor (started by the bench).
+    #[command(hide = true)]
+    BenchEcho(hhma_node::floor::EchoArgs),
 }
 
 /// Exit code 0, 2 for bad usage or configuration (one line), 1 for anything else:
@@ -58,5 +61,6 @@ fn main() -> ExitCode {
         Cmd::Hcc(a) => cmd::hcc::run(a),
         Cmd::Inspect(a) => cmd::inspect::run(a),
         Cmd::Train(a) => cmd::train::run(a),
+        Cmd::BenchEcho(a) => hhma_node::floor::echo(a),
     })
 }

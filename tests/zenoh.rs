@@ -116,6 +116,52 @@ fn lockstep_over_zenoh_equals_in_process_rl_20_seeds() {
 
 /// A policy file in the wrong slot or missing: the agent refuses to start with
 /// one line and exit code 2, and so does `hhma run` before it starts anything.
+/// `hhma bench` runs the lockstep over Zenoh, the in-process loop and Zenoh's
+/// own floor in the same topology, and prints a positive rate in every row.
+#[test]
+fn the_bench_prints_the_lockstep_rate_beside_zenohs_floor() {
+    let d = scratch("bench");
+    let out = hhma(&[
+        "bench",
+        "--configs",
+        "configs/paper.toml",
+        "--episodes",
+        "1",
+        "--max-time",
+        "50",
+        "--realtime-episodes",
+        "0",
+        "--floor-ticks",
+        "50",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let row = |prefix: &str| -> Vec<f64> {
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(prefix))
+            .unwrap_or_else(|| panic!("no row {prefix:?} in\n{text}"));
+        line.split('|')
+            .filter_map(|c| c.trim().parse::<f64>().ok())
+            .collect()
+    };
+    // vehicles, ticks, Zenoh, in process, ratio, µs per tick and vehicle.
+    let lockstep = row("| configs/paper.toml |");
+    assert_eq!(lockstep[0], 5.0, "{text}");
+    assert!(lockstep[2..].iter().all(|&v| v > 0.0), "{text}");
+    // vehicles, callback floor, task floor, share.
+    let floor = row("| 5 |");
+    assert_eq!(floor.len(), 4, "{text}");
+    assert!(floor[1..].iter().all(|&v| v > 0.0), "{text}");
+    assert!(d.join("scaling.png").is_file());
+}
+
 #[test]
 fn bad_policy_files_are_refused_at_startup() {
     let d = scratch("bad-policy");

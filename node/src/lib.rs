@@ -23,6 +23,7 @@ pub mod acl;
 pub use hhma_rehearsal::{drops, tags};
 pub mod agent;
 pub mod checks;
+pub mod floor;
 pub mod hcc;
 pub mod inbox;
 pub mod policies;

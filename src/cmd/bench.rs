@@ -39,6 +39,9 @@ pub struct Args {
     /// Real-time runs: episode length in simulated seconds.
     #[arg(long, default_value_t = 100.0)]
     realtime_time: f64,
+    /// Ticks of Zenoh's own floor per scenario size (0: skip that table).
+    #[arg(long, default_value_t = 3000)]
+    floor_ticks: u64,
     /// Real-time episodes per scenario (0: skip the real-time table).
     #[arg(long, default_value_t = 1)]
     realtime_episodes: u64,
@@ -54,6 +57,8 @@ struct Row {
     vehicles: usize,
     zenoh: f64,
     in_process: f64,
+    /// Zenoh's floor for as many clients, answered from a task (NaN: not run).
+    floor: f64,
 }
 
 /// The median by the nearest-rank rule (the lower middle of an even count), NaN for none.
@@ -100,6 +105,7 @@ pub fn run(a: Args) -> Result<()> {
             vehicles: 1 + sc.formations.len() * 4,
             zenoh: median(z.episodes.iter().map(|e| e.ticks_per_s).collect()),
             in_process: median(i.episodes.iter().map(|e| e.ticks_per_s).collect()),
+            floor: f64::NAN,
         };
         println!(
             "| {} | {} | {ticks:.0} | {:.0} | {:.0} | {:.1} | {:.1} |",
@@ -111,6 +117,9 @@ pub fn run(a: Args) -> Result<()> {
             1e6 / row.zenoh / row.vehicles as f64,
         );
         rows.push(row);
+    }
+    if a.floor_ticks > 0 {
+        floor_table(&mut rows, a.floor_ticks)?;
     }
     let png = a.out.join("scaling.png");
     scaling_plot(&rows, &png)?;
@@ -140,6 +149,25 @@ pub fn run(a: Args) -> Result<()> {
             m(|r| r.tick_jitter_ms_p99),
             m(|r| r.frame_delay_error_ms_p99),
             m(|r| r.frames as f64),
+        );
+    }
+    Ok(())
+}
+
+/// Zenoh's floor for each lockstep row's vehicle count ([`hhma_node::floor`]), and the
+/// share of it the rehearsal reaches.
+fn floor_table(rows: &mut [Row], ticks: u64) -> Result<()> {
+    println!();
+    println!("| vehicles | Zenoh floor, answered in the callback (ticks/s) | answered from a task, as the agents do (ticks/s) | lockstep / task floor |");
+    println!("|---|---|---|---|");
+    for r in rows {
+        let callback = hhma_node::floor::rate(r.vehicles, ticks, false)?;
+        r.floor = hhma_node::floor::rate(r.vehicles, ticks, true)?;
+        println!(
+            "| {} | {callback:.0} | {:.0} | {:.2} |",
+            r.vehicles,
+            r.floor,
+            r.zenoh / r.floor
         );
     }
     Ok(())
@@ -194,10 +222,18 @@ fn scaling_plot(rows: &[Row], file: &Path) -> Result<()> {
         .legend(legend(grey));
     let zenoh: Vec<f64> = rows.iter().map(|r| r.zenoh).collect();
     let in_process: Vec<f64> = rows.iter().map(|r| r.in_process).collect();
-    let measured = [
+    let floor: Vec<f64> = rows.iter().map(|r| r.floor).collect();
+    let mut measured = vec![
         ("over Zenoh", RGBColor(31, 119, 180), zenoh),
         ("in process", RGBColor(44, 160, 44), in_process),
     ];
+    if floor.iter().all(|f| f.is_finite()) {
+        measured.push((
+            "Zenoh's floor (echo from a task)",
+            RGBColor(214, 39, 40),
+            floor,
+        ));
+    }
     for (label, colour, rates) in measured {
         let pts: Vec<(f64, f64)> = rows
             .iter()
