@@ -96,10 +96,3 @@ pub fn sibling(name: &str) -> Result<PathBuf> {
     }
     Ok(p)
 }
-
-/// A free TCP port on loopback (bound, read, released: the sim binds it next).
-pub fn free_port() -> Result<u16> {
-    let l =
-        std::net::TcpListener::bind("127.0.0.1:0").context("finding a free port on 127.0.0.1")?;
-    Ok(l.local_addr()?.port())
-}

@@ -2,7 +2,7 @@
 //! process per vehicle on loopback, talking only through Zenoh — or the same
 //! episodes in this process. Both give the same summary, which ends `--json`.
 
-use crate::children::{free_port, sibling, Logs, Proc};
+use crate::children::{sibling, Logs, Proc};
 use anyhow::{Context, Result};
 use hhma_agents::mission::{run_episode, EpisodeResult, EpisodeSpec, Ocean};
 use hhma_agents::planner::PlannerKind;
@@ -10,6 +10,7 @@ use hhma_agents::policy::PolicyFiles;
 use hhma_links::VehicleId;
 use hhma_node::drops::Drops;
 use hhma_node::policies;
+use hhma_node::session::free_port;
 use hhma_node::sim::{ClockMode, RealtimeStats, SimEpisode, SimLine};
 use hhma_sim::config::Scenario;
 use serde::Serialize;

@@ -114,8 +114,6 @@ fn lockstep_over_zenoh_equals_in_process_rl_20_seeds() {
     compare("rl", 300, 20, "300");
 }
 
-/// A policy file in the wrong slot or missing: the agent refuses to start with
-/// one line and exit code 2, and so does `hhma run` before it starts anything.
 /// `hhma bench` runs the lockstep over Zenoh, the in-process loop and Zenoh's
 /// own floor in the same topology, and prints a positive rate in every row.
 #[test]
@@ -162,6 +160,8 @@ fn the_bench_prints_the_lockstep_rate_beside_zenohs_floor() {
     assert!(d.join("scaling.png").is_file());
 }
 
+/// A policy file in the wrong slot or missing: the agent refuses to start with
+/// one line and exit code 2, and so does `hhma run` before it starts anything.
 #[test]
 fn bad_policy_files_are_refused_at_startup() {
     let d = scratch("bad-policy");

@@ -114,18 +114,11 @@ impl Drop for Echoes {
 
 /// `ticks` lockstep ticks with `clients` echo processes, in ticks/s.
 pub fn rate(clients: usize, ticks: u64, via_task: bool) -> Result<f64> {
-    let rt = crate::sim::runtime()?;
-    let rate = rt.block_on(floor(clients, ticks, via_task));
-    rt.shutdown_timeout(Duration::from_millis(200));
-    rate
+    crate::block_on(floor(clients, ticks, via_task))
 }
 
 async fn floor(clients: usize, ticks: u64, via_task: bool) -> Result<f64> {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .context("finding a free port on 127.0.0.1")?
-        .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let endpoint = format!("tcp/127.0.0.1:{}", session::free_port()?);
     let cfg = session::config(&ZenohArgs::default(), WhatAmI::Router, Some(&endpoint))?;
     let s = session::open(cfg, "the bench's floor router").await?;
     let (tx, mut pongs) = mpsc::unbounded_channel();

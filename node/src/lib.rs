@@ -61,7 +61,9 @@ pub fn exit_code(result: anyhow::Result<()>) -> std::process::ExitCode {
 /// needs one), then shuts the runtime down without waiting more than a moment
 /// for blocking threads: a session still waiting for its router when a signal
 /// came must not keep the process alive.
-pub fn block_on(main: impl std::future::Future<Output = anyhow::Result<()>>) -> anyhow::Result<()> {
+pub fn block_on<T>(
+    main: impl std::future::Future<Output = anyhow::Result<T>>,
+) -> anyhow::Result<T> {
     let rt = sim::runtime()?;
     let result = rt.block_on(main);
     rt.shutdown_timeout(std::time::Duration::from_millis(200));

@@ -115,6 +115,13 @@ pub fn config(args: &ZenohArgs, mode: WhatAmI, listen: Option<&str>) -> Result<C
     Ok(cfg)
 }
 
+/// A free TCP port on loopback (bound, read, released: a router binds it next).
+pub fn free_port() -> Result<u16> {
+    let l =
+        std::net::TcpListener::bind("127.0.0.1:0").context("finding a free port on 127.0.0.1")?;
+    Ok(l.local_addr()?.port())
+}
+
 /// Opens the session, naming the endpoints in the error.
 ///
 /// `zenoh::open` resolves synchronously (its future is `ready(wait())`), and a
