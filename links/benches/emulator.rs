@@ -1,15 +1,22 @@
 //! Frames decided per second by the frame emulator (target ≥ 10⁶ per core).
 //!
-//! Each iteration decides one batch of frames from the four senders of one formation
-//! at a realistic spread of distances. `decide` is the fate decision alone (range
-//! gate, two draws, delay, counters); `submit+due` adds the delivery queue.
+//! Each iteration submits one batch of frames from the four senders of one
+//! formation at a realistic spread of distances and takes every one that falls
+//! due: the fate decision (range gate, draws, delay, counters) and the delivery
+//! queue. `Simple` and `Physical` are the `lossy` and `physical` presets (no
+//! shared medium); `shared` is `physical` with everything the shared medium adds
+//! on — half-duplex modems, ALOHA, collisions within 1 km with capture at 10 dB
+//! and Rician fading — its frames 0.2 s apart so each sender's modem is free
+//! again before its next one, as the vehicle computers ensure.
+//! `submit+due` takes what is due once, after the batch; `ticked` before every
+//! frame, as the mission loop does.
 //! Run: `cargo bench -p hhma-links --bench emulator`; criterion prints the time per
 //! batch of 4096 frames and the throughput in frames/s (elements/s) as a confidence
 //! interval around the mean; the median per batch is in
 //! `$CARGO_TARGET_DIR/criterion/emulator/<bench>/new/estimates.json` (`median`).
 
 use criterion::{black_box, criterion_group, criterion_main, BatchSize, Criterion, Throughput};
-use hhma_links::config::AcousticModel;
+use hhma_links::config::{Fading, Mac};
 use hhma_links::{Frame, FrameEmulator, Link, LinkConfig, VehicleId};
 
 const BATCH: usize = 4096;
@@ -29,7 +36,7 @@ fn frames() -> Vec<Frame> {
                 link: if n % 8 == 7 { Link::Rf } else { Link::Acoustic },
                 src,
                 dst: VehicleId::Usv { f: 0 },
-                send_time: n as f64 * 0.01,
+                send_time: n as f64 * 0.2,
                 src_pos: [d, 0.0, -50.0],
                 dst_pos: [0.0, 0.0, 0.0],
                 payload: vec![0; 64],
@@ -38,36 +45,58 @@ fn frames() -> Vec<Frame> {
         .collect()
 }
 
-fn config(model: AcousticModel) -> LinkConfig {
-    let preset = match model {
-        AcousticModel::Simple => "lossy.toml",
-        AcousticModel::Physical => "physical.toml",
-    };
+fn preset(name: &str) -> LinkConfig {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../configs/links")
-        .join(preset);
+        .join(name);
     LinkConfig::from_toml_file(path).expect("preset loads")
+}
+
+fn configs() -> [(&'static str, LinkConfig); 3] {
+    let mut shared = preset("physical.toml");
+    let a = &mut shared.acoustic;
+    a.half_duplex = true;
+    a.mac = Mac::Aloha;
+    a.backoff = 0.1;
+    a.interference_range = 1000.0;
+    a.capture_db = 10.0;
+    a.fading = Fading::Rician;
+    a.rician_k = 3.0;
+    shared.validate().expect("valid");
+    [
+        ("Simple", preset("lossy.toml")),
+        ("Physical", preset("physical.toml")),
+        ("shared", shared),
+    ]
 }
 
 fn bench(c: &mut Criterion) {
     let frames = frames();
     let mut group = c.benchmark_group("emulator");
     group.throughput(Throughput::Elements(BATCH as u64));
-    for model in [AcousticModel::Simple, AcousticModel::Physical] {
-        let cfg = config(model);
-        let mut emu = FrameEmulator::new(&cfg, 7);
-        group.bench_function(format!("decide/{model:?}"), |b| {
-            b.iter(|| {
-                for f in &frames {
-                    black_box(emu.decide(black_box(f)));
-                }
-            })
-        });
-        group.bench_function(format!("submit+due/{model:?}"), |b| {
+    for (name, cfg) in configs() {
+        if name != "shared" {
+            group.bench_function(format!("submit+due/{name}"), |b| {
+                b.iter_batched(
+                    || (FrameEmulator::new(&cfg, 7), frames.clone()),
+                    |(mut emu, batch)| {
+                        for f in batch {
+                            black_box(emu.submit(f));
+                        }
+                        black_box(emu.due(f64::INFINITY))
+                    },
+                    BatchSize::LargeInput,
+                )
+            });
+        }
+        // As the mission loop drives it: what is due by a frame's send time is
+        // taken before the frame is submitted (so the shared medium's log stays short).
+        group.bench_function(format!("ticked/{name}"), |b| {
             b.iter_batched(
                 || (FrameEmulator::new(&cfg, 7), frames.clone()),
                 |(mut emu, batch)| {
                     for f in batch {
+                        black_box(emu.due(f.send_time));
                         black_box(emu.submit(f));
                     }
                     black_box(emu.due(f64::INFINITY))

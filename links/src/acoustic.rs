@@ -96,16 +96,31 @@ impl PhysicalModel {
     /// bandwidth B, so Eb/N0 = SNR_linear · B / bitrate (energy per bit over noise
     /// density: S/R over N/B).
     pub fn ber(&self, d: f64) -> f64 {
-        let snr = 10f64.powf(self.snr_db(d) / 10.0);
+        self.ber_at(self.snr(d))
+    }
+
+    /// The linear SNR at distance `d` m (what fading scales and capture compares).
+    pub fn snr(&self, d: f64) -> f64 {
+        10f64.powf(self.snr_db(d) / 10.0)
+    }
+
+    /// Bit error rate at a linear in-band SNR.
+    pub fn ber_at(&self, snr: f64) -> f64 {
         bpsk_ber(snr * self.bandwidth_per_bit)
     }
 
-    /// Packet error rate of a `bytes`-long frame: 1 − (1 − BER)^(8·bytes), bit errors
-    /// taken independent and any bit error losing the frame (no FEC). Evaluated as
-    /// −expm1(8·bytes·ln1p(−BER)) so tiny BERs keep their precision.
+    /// Packet error rate of a `bytes`-long frame at distance `d` m.
     pub fn per(&self, d: f64, bytes: usize) -> f64 {
+        self.per_at(self.snr(d), bytes)
+    }
+
+    /// Packet error rate of a `bytes`-long frame at a linear SNR:
+    /// 1 − (1 − BER)^(8·bytes), bit errors taken independent and any bit error
+    /// losing the frame (no FEC). Evaluated as −expm1(8·bytes·ln1p(−BER)) so tiny
+    /// BERs keep their precision.
+    pub fn per_at(&self, snr: f64, bytes: usize) -> f64 {
         let bits = 8.0 * bytes as f64;
-        -(bits * (-self.ber(d)).ln_1p()).exp_m1()
+        -(bits * (-self.ber_at(snr)).ln_1p()).exp_m1()
     }
 }
 
@@ -210,7 +225,7 @@ mod tests {
                 dst_pos: [0.0; 3],
                 payload: vec![0; 64],
             };
-            if let Fate::Dropped(reason) = emu.decide(&f) {
+            if let Fate::Dropped(reason) = emu.submit(f) {
                 assert_eq!(reason, DropReason::Loss);
             }
         }

@@ -48,14 +48,24 @@ impl Channel {
             + self.jitter * u
     }
 
+    /// How long a `bytes`-long frame occupies the channel (s): its
+    /// serialisation time plus the preamble.
+    #[inline]
+    pub fn airtime(&self, bytes: usize) -> f64 {
+        8.0 * bytes as f64 / self.bitrate + self.preamble
+    }
+
     /// Probability that a frame that passed the range gate is lost. Under the
     /// physical model the Bernoulli `loss` is an independent extra cause, so the
-    /// frame survives with probability (1 − loss)·(1 − PER).
+    /// frame survives with probability (1 − loss)·(1 − PER), the PER taken at
+    /// the SNR scaled by the frame's fading power `gain` (1 without fading).
     #[inline]
-    pub fn loss_probability(&self, d: f64, bytes: usize) -> f64 {
+    pub fn loss_probability(&self, d: f64, bytes: usize, gain: f64) -> f64 {
         match &self.physical {
             None => self.loss,
-            Some(model) => 1.0 - (1.0 - self.loss) * (1.0 - model.per(d, bytes)),
+            Some(model) => {
+                1.0 - (1.0 - self.loss) * (1.0 - model.per_at(model.snr(d) * gain, bytes))
+            }
         }
     }
 }

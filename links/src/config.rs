@@ -60,6 +60,75 @@ pub struct AcousticConfig {
     pub d_max: f64,
     /// Parameters of the physical model; ignored by `simple` but always validated.
     pub physical: PhysicalConfig,
+    /// Half-duplex modems: a modem sends one frame at a time (frames queue
+    /// behind the one on air, so airtime is occupancy, not only delay) and loses
+    /// every frame that arrives while it transmits (`dropped_half_duplex`).
+    pub half_duplex: bool,
+    /// Interference range (m): frames that overlap at a receiver are both lost
+    /// (`dropped_collision`) when the other sender is within this distance of
+    /// it. 0 (the default) models no collisions.
+    pub interference_range: f64,
+    /// Capture threshold (dB, physical model only): a colliding frame survives
+    /// when its SINR at the receiver is at least this. `inf`: no capture.
+    pub capture_db: f64,
+    /// Medium access: when a queued frame may go on air (needs `half_duplex`).
+    pub mac: Mac,
+    /// TDMA slot length (s); each formation's USV owns slot 0, UUV i slot i.
+    /// 0: sized to the longest frame's airtime plus the travel over `d_max`.
+    pub slot: f64,
+    /// ALOHA: each frame waits a backoff drawn uniformly from [0, backoff] s.
+    pub backoff: f64,
+    /// Per-frame fading of the physical model's SNR.
+    pub fading: Fading,
+    /// Rician K factor (linear power ratio of the direct path to the scatter).
+    pub rician_k: f64,
+}
+
+/// Medium access control of the acoustic modems (`links.acoustic.mac`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mac {
+    /// A frame goes on air as soon as the modem is free.
+    #[default]
+    None,
+    /// As `none`, after a random backoff in [0, `backoff`] s.
+    Aloha,
+    /// Each modem sends only inside its own slot of a formation-wide cycle.
+    Tdma,
+}
+
+impl Mac {
+    /// The name a scenario file spells.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Mac::None => "none",
+            Mac::Aloha => "aloha",
+            Mac::Tdma => "tdma",
+        }
+    }
+}
+
+/// Small-scale fading of the received power (`links.acoustic.fading`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Fading {
+    #[default]
+    None,
+    /// No direct path: the power gain is exponential with mean 1.
+    Rayleigh,
+    /// A direct path `rician_k` times stronger than the scatter.
+    Rician,
+}
+
+impl Fading {
+    /// The name a scenario file spells.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Fading::None => "none",
+            Fading::Rayleigh => "rayleigh",
+            Fading::Rician => "rician",
+        }
+    }
 }
 
 impl Default for AcousticConfig {
@@ -74,6 +143,14 @@ impl Default for AcousticConfig {
             loss: 0.0,
             d_max: f64::INFINITY,
             physical: PhysicalConfig::default(),
+            half_duplex: false,
+            interference_range: 0.0,
+            capture_db: f64::INFINITY,
+            mac: Mac::None,
+            slot: 0.0,
+            backoff: 0.0,
+            fading: Fading::None,
+            rician_k: 10.0,
         }
     }
 }
@@ -144,7 +221,8 @@ impl Default for RfConfig {
 pub struct ConfigError {
     /// Dotted key as a scenario file spells it, e.g. `links.acoustic.loss`.
     pub key: String,
-    pub value: f64,
+    /// The value as the file spells it (`1.5`, `NaN`, `tdma`).
+    pub value: String,
     /// Human-readable allowed range, e.g. `[0, 1]`.
     pub allowed: &'static str,
 }
@@ -218,8 +296,21 @@ fn check(key: &str, value: f64, range: Range) -> Result<(), ConfigError> {
     } else {
         Err(ConfigError {
             key: format!("links.{key}"),
-            value,
+            value: value.to_string(),
             allowed: range.describe(),
+        })
+    }
+}
+
+/// A setting that only makes sense together with another one.
+fn requires(key: &str, value: &str, ok: bool, allowed: &'static str) -> Result<(), ConfigError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(ConfigError {
+            key: format!("links.{key}"),
+            value: value.to_string(),
+            allowed,
         })
     }
 }
@@ -258,6 +349,36 @@ impl LinkConfig {
         check("acoustic.physical.spreading", p.spreading, Range::Spreading)?;
         check("acoustic.physical.shipping", p.shipping, Range::Unit)?;
         check("acoustic.physical.wind", p.wind, Range::NonNegative)?;
+        check(
+            "acoustic.interference_range",
+            a.interference_range,
+            Range::NonNegative,
+        )?;
+        check("acoustic.slot", a.slot, Range::NonNegative)?;
+        check("acoustic.backoff", a.backoff, Range::NonNegative)?;
+        check("acoustic.rician_k", a.rician_k, Range::NonNegative)?;
+        let physical = a.model == AcousticModel::Physical;
+        if a.capture_db != f64::INFINITY {
+            check("acoustic.capture_db", a.capture_db, Range::Finite)?;
+            requires(
+                "acoustic.capture_db",
+                &a.capture_db.to_string(),
+                physical,
+                "only with links.acoustic.model = \"physical\" (capture compares SINRs)",
+            )?;
+        }
+        requires(
+            "acoustic.fading",
+            a.fading.as_str(),
+            a.fading == Fading::None || physical,
+            "\"none\" unless links.acoustic.model = \"physical\" (fading scales its SNR)",
+        )?;
+        requires(
+            "acoustic.mac",
+            a.mac.as_str(),
+            a.mac == Mac::None || a.half_duplex,
+            "\"none\" unless links.acoustic.half_duplex = true (a MAC schedules one modem's frames)",
+        )?;
         let r = &self.rf;
         check("rf.latency", r.latency, Range::NonNegative)?;
         check("rf.bitrate", r.bitrate, Range::PositiveOrInf)?;
@@ -362,7 +483,15 @@ mod tests {
     /// A run records the config it used: writing it back out must read the same.
     #[test]
     fn configs_round_trip_through_toml() {
-        for name in ["ideal.toml", "lossy.toml", "harsh.toml", "physical.toml"] {
+        for name in [
+            "ideal.toml",
+            "lossy.toml",
+            "harsh.toml",
+            "physical.toml",
+            "whoi-micromodem.toml",
+            "nanomodem.toml",
+            "evologics-s2c.toml",
+        ] {
             let cfg = LinkConfig::from_toml_file(preset(name)).unwrap();
             let text = toml::to_string(&cfg).unwrap();
             assert_eq!(
@@ -403,6 +532,31 @@ mod tests {
             ),
             ("[rf]\nrange = 0.0", "links.rf.range = 0", "> 0"),
             ("[rf]\nloss = -0.1", "links.rf.loss = -0.1", "[0, 1]"),
+            (
+                "[acoustic]\nmac = \"tdma\"\nslot = 5.0",
+                "links.acoustic.mac = tdma",
+                "half_duplex = true",
+            ),
+            (
+                "[acoustic]\nhalf_duplex = true\nmac = \"tdma\"\nslot = -1.0",
+                "links.acoustic.slot = -1",
+                "finite, >= 0",
+            ),
+            (
+                "[acoustic]\nfading = \"rayleigh\"",
+                "links.acoustic.fading = rayleigh",
+                "model = \"physical\"",
+            ),
+            (
+                "[acoustic]\ncapture_db = 6.0",
+                "links.acoustic.capture_db = 6",
+                "model = \"physical\"",
+            ),
+            (
+                "[acoustic]\ninterference_range = inf",
+                "links.acoustic.interference_range = inf",
+                "finite, >= 0",
+            ),
         ];
         for (text, key_value, allowed) in cases {
             let msg = LinkConfig::from_toml_str(text).unwrap_err().to_string();

@@ -1,5 +1,6 @@
 //! The frame emulator: decides every link frame's fate (delivered at t, or dropped
-//! for range / loss / collision) and holds delivered frames until their arrival time.
+//! for range / loss / half-duplex / collision) and holds delivered frames until
+//! their arrival time.
 //!
 //! It is sans-IO (docs/architecture.md#the-tick): the in-process mission loop and the Zenoh sim
 //! node both feed it frames with sim-time stamps and true positions, and ask it for
@@ -8,12 +9,25 @@
 //! frame takes exactly two draws from it (loss, then jitter) whatever its fate. So
 //! frame n of a sender always sees the same numbers, independent of other senders,
 //! of arrival order and of the config: sweeping `loss` reuses the same uniforms
-//! (common random numbers), which keeps sweep curves smooth.
+//! (common random numbers), which keeps sweep curves smooth. Fading and the ALOHA
+//! backoff draw from their own streams (`link/acoustic/fading`, `link/acoustic/mac`)
+//! only when they are on, so turning them on leaves every other draw in place.
+//!
+//! **The shared acoustic medium** (`half_duplex`, `interference_range`): a frame
+//! goes on air when its sender's modem and MAC let it, occupies the channel for
+//! its airtime and reaches its receiver over [start + d/c, start + d/c + airtime].
+//! Whether another frame overlaps it there is only known once every frame that
+//! could has been submitted, so on a shared medium a frame that passes the range
+//! gate and the loss draw is scheduled, and decided when it falls due: lost to
+//! `half_duplex` if its receiver was transmitting meanwhile, to `collision` if a
+//! frame from a third vehicle within `interference_range` of the receiver
+//! overlapped it (unless it captures the receiver: SINR ≥ `capture_db`).
 
 use crate::channel::Channel;
-use crate::config::LinkConfig;
+use crate::config::{AcousticConfig, Fading, LinkConfig, Mac};
+use crate::mac::Schedule;
 use crate::rng::{self, Stream};
-use crate::{acoustic, rf, VehicleId};
+use crate::{acoustic, fading, rf, VehicleId};
 use rand::Rng;
 use serde::{Deserialize, Serialize, Serializer};
 use std::cmp::{Ordering, Reverse};
@@ -68,8 +82,7 @@ pub struct Frame {
 impl Frame {
     /// Sender–receiver distance (m).
     pub fn distance(&self) -> f64 {
-        let [dx, dy, dz] = [0, 1, 2].map(|k| self.src_pos[k] - self.dst_pos[k]);
-        (dx * dx + dy * dy + dz * dz).sqrt()
+        dist(&self.src_pos, &self.dst_pos)
     }
 }
 
@@ -80,15 +93,18 @@ pub enum DropReason {
     Range,
     /// Lost to the channel (Bernoulli loss or physical packet error).
     Loss,
-    /// Overlapped another frame at the receiver. Reserved: half-duplex and
-    /// collisions are not modelled yet, so no frame is dropped for this today.
+    /// Overlapped, at the receiver, a frame from another vehicle within the
+    /// interference range.
     Collision,
+    /// Arrived while the receiver's half-duplex modem was transmitting.
+    HalfDuplex,
 }
 
-/// A frame's fate, decided when it is submitted.
+/// A frame's fate as [`FrameEmulator::submit`] decides it.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Fate {
-    /// Arrives at sim time `at` (s).
+    /// Arrives at sim time `at` (s). On a shared acoustic medium this is the
+    /// schedule: the frame may still be lost when it falls due (see the module docs).
     Delivered {
         at: f64,
     },
@@ -183,6 +199,7 @@ pub struct LinkStats {
     pub dropped_range: u64,
     pub dropped_loss: u64,
     pub dropped_collision: u64,
+    pub dropped_half_duplex: u64,
     /// Delays of delivered frames (arrival − send time).
     pub delay: DelayHistogram,
 }
@@ -197,9 +214,22 @@ pub struct LinkReport {
     pub dropped_range: u64,
     pub dropped_loss: u64,
     pub dropped_collision: u64,
+    #[serde(default)]
+    pub dropped_half_duplex: u64,
+    /// Scheduled on a shared medium but not yet due when the report was taken
+    /// (at an episode's end: still on their way). sent = delivered + dropped + this.
+    #[serde(default)]
+    pub in_flight: u64,
     /// Seconds; `null` when nothing was delivered.
     pub mean_delay: Option<f64>,
     pub p99_delay: Option<f64>,
+}
+
+impl LinkReport {
+    /// Frames lost for any reason.
+    pub fn dropped(&self) -> u64 {
+        self.dropped_range + self.dropped_loss + self.dropped_collision + self.dropped_half_duplex
+    }
 }
 
 impl LinkStats {
@@ -211,13 +241,21 @@ impl LinkStats {
             dropped_range: self.dropped_range,
             dropped_loss: self.dropped_loss,
             dropped_collision: self.dropped_collision,
+            dropped_half_duplex: self.dropped_half_duplex,
+            in_flight: self.sent
+                - self.delivered
+                - self.dropped_range
+                - self.dropped_loss
+                - self.dropped_collision
+                - self.dropped_half_duplex,
             mean_delay: self.delay.mean(),
             p99_delay: self.delay.p99(),
         }
     }
 
-    fn record(&mut self, fate: Fate, delay: f64) {
-        self.sent += 1;
+    /// Counts a decided fate (`sent` counts at submit, see [`FrameEmulator::submit`])
+    /// and hands it back.
+    fn record(&mut self, fate: Fate, delay: f64) -> Fate {
         match fate {
             Fate::Delivered { .. } => {
                 self.delivered += 1;
@@ -226,7 +264,9 @@ impl LinkStats {
             Fate::Dropped(DropReason::Range) => self.dropped_range += 1,
             Fate::Dropped(DropReason::Loss) => self.dropped_loss += 1,
             Fate::Dropped(DropReason::Collision) => self.dropped_collision += 1,
+            Fate::Dropped(DropReason::HalfDuplex) => self.dropped_half_duplex += 1,
         }
+        fate
     }
 }
 
@@ -261,12 +301,27 @@ impl EmulatorStats {
     }
 }
 
-/// A delivered frame waiting for its arrival time, ordered by (at, submit order).
+/// A scheduled frame waiting for its arrival time, ordered by (at, submit order).
 #[derive(Debug)]
 struct Pending {
     at: f64,
     seq: u64,
     frame: Frame,
+    /// On a shared medium, what its fate still depends on.
+    arrival: Option<Arrival>,
+}
+
+/// When and how strongly a frame reaches its receiver, kept to decide its fate
+/// once every frame that could overlap it has been submitted.
+#[derive(Clone, Copy, Debug)]
+struct Arrival {
+    /// First and last bit at the receiver (s).
+    from: f64,
+    to: f64,
+    /// Its own transmission (never its own interferer).
+    tx: u64,
+    /// Fading power gain of this frame at its receiver.
+    gain: f64,
 }
 
 impl Ord for Pending {
@@ -299,15 +354,162 @@ fn entity(id: VehicleId) -> u64 {
     }
 }
 
+/// One acoustic transmission: who sent it, from where, and when it was on air.
+#[derive(Clone, Copy, Debug)]
+struct Tx {
+    id: u64,
+    src: VehicleId,
+    pos: [f64; 3],
+    start: f64,
+    end: f64,
+}
+
+/// Whether [a0, a1) and [b0, b1) share an instant: frames that only touch do
+/// not overlap, so zero-airtime frames never collide.
+fn overlaps(a0: f64, a1: f64, b0: f64, b1: f64) -> bool {
+    a0 < b1 && b0 < a1
+}
+
+fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    let [dx, dy, dz] = [0, 1, 2].map(|k| a[k] - b[k]);
+    (dx * dx + dy * dy + dz * dz).sqrt()
+}
+
+/// The shared acoustic medium: modem occupancy, the MAC, and the recent
+/// transmissions a frame's fate at its receiver depends on.
+#[derive(Debug)]
+struct Medium {
+    half_duplex: bool,
+    interference_range: f64,
+    capture_db: f64,
+    schedule: Schedule,
+    aloha: bool,
+    /// When each modem's last queued frame leaves the air.
+    busy_until: HashMap<VehicleId, f64>,
+    log: Vec<Tx>,
+    /// Longest airtime, latency + jitter and interference delay seen or possible:
+    /// how far back a still-pending frame can reach.
+    max_airtime: f64,
+    horizon: f64,
+    mac_streams: HashMap<VehicleId, Stream>,
+}
+
+impl Medium {
+    /// `None` unless the config shares the acoustic channel between modems.
+    fn new(cfg: &AcousticConfig) -> Option<Self> {
+        (cfg.half_duplex || cfg.interference_range > 0.0).then(|| Medium {
+            half_duplex: cfg.half_duplex,
+            interference_range: cfg.interference_range,
+            capture_db: cfg.capture_db,
+            schedule: Schedule::new(cfg),
+            aloha: cfg.mac == Mac::Aloha,
+            busy_until: HashMap::new(),
+            log: Vec::new(),
+            max_airtime: 0.0,
+            horizon: cfg.latency + cfg.jitter + cfg.interference_range / cfg.sound_speed,
+            mac_streams: HashMap::new(),
+        })
+    }
+
+    /// Puts transmission `id` of `frame` on air: after the sender's previous
+    /// frame (half-duplex), at its MAC's time; returns its start.
+    fn transmit(&mut self, seed: u64, id: u64, frame: &Frame, airtime: f64) -> f64 {
+        let ready = if self.half_duplex {
+            let busy = self.busy_until.get(&frame.src).copied();
+            busy.map_or(frame.send_time, |b| b.max(frame.send_time))
+        } else {
+            frame.send_time
+        };
+        let mut start = self.schedule.start(frame.src, ready, airtime);
+        if self.aloha {
+            let u: f64 = self
+                .mac_streams
+                .entry(frame.src)
+                .or_insert_with(|| rng::stream(seed, "link/acoustic/mac", entity(frame.src)))
+                .random();
+            start += self.schedule.max_backoff() * u;
+        }
+        let end = start + airtime;
+        if self.half_duplex {
+            self.busy_until.insert(frame.src, end);
+        }
+        self.max_airtime = self.max_airtime.max(airtime);
+        self.log.push(Tx {
+            id,
+            src: frame.src,
+            pos: frame.src_pos,
+            start,
+            end,
+        });
+        start
+    }
+
+    /// The fate of `frame` at its receiver: `None` if nothing spoilt its arrival.
+    fn spoilt(
+        &self,
+        frame: &Frame,
+        arr: &Arrival,
+        channel: &Channel,
+        sound: f64,
+    ) -> Option<DropReason> {
+        let rx = frame.dst;
+        if self.half_duplex
+            && self
+                .log
+                .iter()
+                .any(|t| t.src == rx && overlaps(t.start, t.end, arr.from, arr.to))
+        {
+            return Some(DropReason::HalfDuplex);
+        }
+        let mut interference = 0.0;
+        let mut collided = false;
+        for t in &self.log {
+            if t.id == arr.tx || t.src == frame.src || t.src == rx {
+                continue;
+            }
+            let d = dist(&t.pos, &frame.dst_pos);
+            let delay = d / sound;
+            if d <= self.interference_range
+                && overlaps(t.start + delay, t.end + delay, arr.from, arr.to)
+            {
+                collided = true;
+                if let Some(m) = &channel.physical {
+                    interference += m.snr(d);
+                }
+            }
+        }
+        if !collided {
+            return None;
+        }
+        let captured = channel.physical.as_ref().is_some_and(|m| {
+            let signal = m.snr(frame.distance()) * arr.gain;
+            // Powers relative to the noise: SINR = S / (N + ΣI) with N = 1.
+            10.0 * (signal / (1.0 + interference)).log10() >= self.capture_db
+        });
+        (!captured).then_some(DropReason::Collision)
+    }
+
+    /// Forgets transmissions that can no longer overlap a pending or future frame.
+    fn prune(&mut self, now: f64) {
+        let oldest = now - self.horizon - self.max_airtime;
+        self.log.retain(|t| t.end >= oldest);
+    }
+}
+
 /// See the module docs.
 #[derive(Debug)]
 pub struct FrameEmulator {
     seed: u64,
     acoustic: Channel,
     rf: Channel,
+    sound_speed: f64,
+    fading: (Fading, f64),
+    medium: Option<Medium>,
     streams: HashMap<(Link, VehicleId), Stream>,
+    fading_streams: HashMap<VehicleId, Stream>,
     queue: BinaryHeap<Reverse<Pending>>,
     submitted: u64,
+    late_drops: Vec<u64>,
     stats: EmulatorStats,
 }
 
@@ -319,16 +521,26 @@ impl FrameEmulator {
             seed,
             acoustic: acoustic::channel(&cfg.acoustic),
             rf: rf::channel(&cfg.rf),
+            sound_speed: cfg.acoustic.sound_speed,
+            fading: (cfg.acoustic.fading, cfg.acoustic.rician_k),
+            medium: Medium::new(&cfg.acoustic),
             streams: HashMap::new(),
+            fading_streams: HashMap::new(),
             queue: BinaryHeap::new(),
             submitted: 0,
+            late_drops: Vec::new(),
             stats: EmulatorStats::default(),
         }
     }
 
-    /// Decides `frame`'s fate and counts it, without queueing: range gate first, then
-    /// loss, then the arrival time. Always takes two draws from the sender's stream.
-    pub fn decide(&mut self, frame: &Frame) -> Fate {
+    /// Decides `frame`'s fate as far as it can now and, if it may arrive, queues
+    /// it for [`Self::due`]: range gate first, then loss, then the arrival time.
+    /// Always takes two draws from the sender's stream. Every frame counts as
+    /// sent now; a dropped one as dropped now; a delivered one when it is decided
+    /// (now, or on a shared medium when it falls due).
+    pub fn submit(&mut self, frame: Frame) -> Fate {
+        let seq = self.submitted;
+        self.submitted += 1;
         let seed = self.seed;
         let rng = self
             .streams
@@ -336,56 +548,92 @@ impl FrameEmulator {
             .or_insert_with(|| rng::stream(seed, frame.link.stream_name(), entity(frame.src)));
         let u_loss: f64 = rng.random();
         let u_jitter: f64 = rng.random();
-        let channel = match frame.link {
-            Link::Acoustic => &self.acoustic,
-            Link::Rf => &self.rf,
+        let (channel, shared) = match frame.link {
+            Link::Acoustic => (&self.acoustic, self.medium.as_mut()),
+            Link::Rf => (&self.rf, None),
         };
         let d = frame.distance();
         let bytes = frame.payload.len();
-        let (fate, delay) = if !channel.in_range(d) {
-            (Fate::Dropped(DropReason::Range), 0.0)
-        } else if u_loss < channel.loss_probability(d, bytes) {
-            (Fate::Dropped(DropReason::Loss), 0.0)
-        } else {
-            let delay = channel.delay(d, bytes, u_jitter);
-            (
-                Fate::Delivered {
-                    at: frame.send_time + delay,
-                },
-                delay,
-            )
+        let gain = match (frame.link, self.fading.0) {
+            (Link::Rf, _) | (_, Fading::None) => 1.0,
+            (Link::Acoustic, kind) => {
+                let s = self.fading_streams.entry(frame.src).or_insert_with(|| {
+                    rng::stream(seed, "link/acoustic/fading", entity(frame.src))
+                });
+                fading::gain(kind, self.fading.1, s.random(), s.random())
+            }
         };
-        self.stats.link_mut(frame.link).record(fate, delay);
-        fate
-    }
-
-    /// Decides `frame`'s fate now and, if delivered, queues it for [`Self::due`].
-    pub fn submit(&mut self, frame: Frame) -> Fate {
-        let fate = self.decide(&frame);
-        if let Fate::Delivered { at } = fate {
-            self.queue.push(Reverse(Pending {
-                at,
-                seq: self.submitted,
-                frame,
-            }));
+        // On a shared medium the frame is on air whatever its receiver makes of it.
+        let start = match shared {
+            Some(m) => m.transmit(seed, seq, &frame, channel.airtime(bytes)),
+            None => frame.send_time,
+        };
+        let stats = self.stats.link_mut(frame.link);
+        stats.sent += 1;
+        if !channel.in_range(d) {
+            return stats.record(Fate::Dropped(DropReason::Range), 0.0);
         }
-        self.submitted += 1;
+        if u_loss < channel.loss_probability(d, bytes, gain) {
+            return stats.record(Fate::Dropped(DropReason::Loss), 0.0);
+        }
+        let delay = channel.delay(d, bytes, u_jitter);
+        let at = start + delay;
+        let fate = Fate::Delivered { at };
+        let arrival = (self.medium.is_some() && frame.link == Link::Acoustic).then(|| {
+            let from = start + d / self.sound_speed;
+            Arrival {
+                from,
+                to: from + channel.airtime(bytes),
+                tx: seq,
+                gain,
+            }
+        });
+        if arrival.is_none() {
+            // Without a medium start = send_time, so this is `delay` to the bit.
+            stats.record(fate, (start - frame.send_time) + delay);
+        }
+        self.queue.push(Reverse(Pending {
+            at,
+            seq,
+            frame,
+            arrival,
+        }));
         fate
     }
 
-    /// Removes and returns every queued frame with arrival time ≤ `now`, ordered by
-    /// (arrival time, submit order), so ties resolve the same way in every transport.
+    /// Removes and returns every queued frame with arrival time ≤ `now` that
+    /// arrived intact, ordered by (arrival time, submit order), so ties resolve
+    /// the same way in every transport. Frames the shared medium spoilt are
+    /// counted and listed in [`Self::take_late_drops`].
     pub fn due(&mut self, now: f64) -> Vec<Delivery> {
         let mut out = Vec::new();
         while self.queue.peek().is_some_and(|p| p.0.at <= now) {
             let Reverse(p) = self.queue.pop().expect("peeked");
+            if let (Some(arr), Some(m)) = (&p.arrival, &self.medium) {
+                let stats = &mut self.stats.acoustic;
+                if let Some(reason) = m.spoilt(&p.frame, arr, &self.acoustic, self.sound_speed) {
+                    stats.record(Fate::Dropped(reason), 0.0);
+                    self.late_drops.push(p.seq);
+                    continue;
+                }
+                stats.record(Fate::Delivered { at: p.at }, p.at - p.frame.send_time);
+            }
             out.push(Delivery {
                 frame: p.frame,
                 seq: p.seq,
                 at: p.at,
             });
         }
+        if let Some(m) = &mut self.medium {
+            m.prune(now);
+        }
         out
+    }
+
+    /// Submit orders of the scheduled frames that [`Self::due`] found spoilt
+    /// since the last call: their submitter can forget what it attached to them.
+    pub fn take_late_drops(&mut self) -> Vec<u64> {
+        std::mem::take(&mut self.late_drops)
     }
 
     /// Arrival time of the next queued frame: a real-time node sleeps until then.
@@ -442,7 +690,7 @@ mod tests {
                 let mut emu = FrameEmulator::new(&cfg, 42);
                 let n = 20_000;
                 for k in 0..n {
-                    emu.decide(&frame(link, UUV, 100.0, 32, k as f64));
+                    emu.submit(frame(link, UUV, 100.0, 32, k as f64));
                 }
                 let s = emu.stats().link(link);
                 assert_eq!((s.sent, s.dropped_range), (n, 0));
@@ -490,7 +738,7 @@ mod tests {
         );
         let f = frame(Link::Rf, USV, 2000.0, 100, 5.0);
         assert_eq!(
-            emu.decide(&f),
+            emu.submit(f),
             Fate::Delivered {
                 at: 5.0 + (800.0 / 9600.0 + 0.02)
             }
@@ -526,7 +774,7 @@ mod tests {
         let base = 150.0 / 1500.0;
         let delays: Vec<f64> = (0..10_000)
             .map(
-                |_| match emu.decide(&frame(Link::Acoustic, UUV, 150.0, 8, 0.0)) {
+                |_| match emu.submit(frame(Link::Acoustic, UUV, 150.0, 8, 0.0)) {
                     Fate::Delivered { at } => at - base,
                     other => panic!("{other:?}"),
                 },
@@ -568,7 +816,7 @@ mod tests {
         }
         let mut bad = frame(Link::Acoustic, UUV, 10.0, 16, 0.0);
         bad.src_pos[0] = f64::NAN;
-        assert_eq!(emu.decide(&bad), Fate::Dropped(DropReason::Range));
+        assert_eq!(emu.submit(bad), Fate::Dropped(DropReason::Range));
     }
 
     #[test]
@@ -602,11 +850,11 @@ mod tests {
             for k in 0..500 {
                 if interleave_other {
                     // Another sender's frames and a range drop must not shift UUV's draws.
-                    emu.decide(&frame(Link::Acoustic, USV, 10.0, 8, 0.0));
-                    emu.decide(&frame(Link::Rf, UUV, 10.0, 8, 0.0));
+                    emu.submit(frame(Link::Acoustic, USV, 10.0, 8, 0.0));
+                    emu.submit(frame(Link::Rf, UUV, 10.0, 8, 0.0));
                 }
                 let d = if k % 7 == 0 { 1e9 } else { 50.0 };
-                fates.push(emu.decide(&frame(Link::Acoustic, UUV, d, 8, k as f64)));
+                fates.push(emu.submit(frame(Link::Acoustic, UUV, d, 8, k as f64)));
             }
             fates
         };
@@ -632,7 +880,7 @@ mod tests {
     #[test]
     fn stats_serialise_with_mean_and_p99() {
         let mut emu = FrameEmulator::new(&LinkConfig::default(), 0);
-        emu.decide(&frame(Link::Rf, USV, 1.0, 1, 0.0));
+        emu.submit(frame(Link::Rf, USV, 1.0, 1, 0.0));
         let json = toml::to_string(&emu.stats().rf.report()).unwrap();
         assert!(
             json.contains("p99_delay = 0.0") && json.contains("sent = 1"),

@@ -10,9 +10,11 @@ pub mod acoustic;
 pub mod channel;
 pub mod config;
 pub mod emulator;
+pub mod fading;
 pub mod id;
 pub mod interval;
 pub mod keys;
+pub mod mac;
 pub mod msg;
 pub mod rf;
 pub mod rng;
@@ -22,7 +24,7 @@ mod testing;
 pub mod wire;
 
 pub use config::{
-    AcousticConfig, AcousticModel, ConfigError, LinkConfig, LinkConfigError, RfConfig,
+    AcousticConfig, AcousticModel, ConfigError, Fading, LinkConfig, LinkConfigError, Mac, RfConfig,
 };
 pub use emulator::{
     Delivery, DropReason, EmulatorStats, Fate, Frame, FrameEmulator, Link, LinkStats,
