@@ -48,7 +48,7 @@ impl PlannerStats {
             success_within_640s: times.iter().filter(|&&t| t <= PAPER_HORIZON_S).count() as f64 / n,
             frames_sent: frames(|r| r.sent),
             frames_delivered: frames(|r| r.delivered),
-            frames_dropped: frames(|r| r.dropped_range + r.dropped_loss + r.dropped_collision),
+            frames_dropped: frames(|r| r.dropped()),
             policy_fallbacks: eps.iter().map(|e| e.policy_fallbacks).sum(),
         }
     }

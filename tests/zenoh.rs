@@ -114,6 +114,38 @@ fn lockstep_over_zenoh_equals_in_process_rl_20_seeds() {
     compare("rl", 300, 20, "300");
 }
 
+/// The shared acoustic medium with everything on (half-duplex, ALOHA,
+/// collisions with capture, Rician fading, a weak source so fading loses
+/// frames): the same fates, counters and digest over Zenoh as in process.
+#[test]
+fn lockstep_over_zenoh_equals_in_process_with_collisions_and_fading() {
+    let d = scratch("shared-medium");
+    let links = d.join("shared.toml");
+    let nanomodem = std::fs::read_to_string("configs/links/nanomodem.toml").unwrap();
+    let text = nanomodem
+        .replace("mac = \"none\"", "mac = \"aloha\"\nbackoff = 1.5\ncapture_db = 10.0\nfading = \"rician\"\nrician_k = 1.0")
+        .replace("source_level = 168.0", "source_level = 110.0");
+    assert_ne!(text, nanomodem);
+    std::fs::write(&links, text).unwrap();
+    let z = compare_with("rl", 400, 4, "150", &["--links", links.to_str().unwrap()]);
+    let sum = |key: &str| -> u64 {
+        z["episodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["result"]["links"]["acoustic"][key].as_u64().unwrap())
+            .sum()
+    };
+    for key in [
+        "delivered",
+        "dropped_loss",
+        "dropped_collision",
+        "dropped_half_duplex",
+    ] {
+        assert!(sum(key) > 0, "no {key}: {z}");
+    }
+}
+
 /// `hhma bench` runs the lockstep over Zenoh, the in-process loop and Zenoh's
 /// own floor in the same topology, and prints a positive rate in every row.
 #[test]

@@ -204,6 +204,9 @@ impl Ocean {
                 at: d.at,
             });
         }
+        for seq in self.emu.take_late_drops() {
+            self.in_flight.remove(&seq);
+        }
         out
     }
 

@@ -7,8 +7,9 @@
 
 use crate::outbox::{to_f32, Outbox, Outgoing};
 use crate::planner::{PlanInput, Planner, UuvView};
+use hhma_links::mac::Modem;
 use hhma_links::msg::{Command, FormationSummary, LinkMsg, MtpCommand, OverrideAction, UsvSensors};
-use hhma_links::VehicleId;
+use hhma_links::{wire, VehicleId};
 use hhma_sim::config::Scenario;
 use hhma_sim::geom::Vec3;
 use hhma_sim::usv::{formation_point, Vec2};
@@ -31,6 +32,9 @@ pub struct UsvComputer {
     estimate: [f64; 4],
     estimate_override: Option<[f32; 4]>,
     mtp_override: [Option<[f32; 3]>; UUVS_PER_FORMATION],
+    /// Its acoustic modem: an MTP waits (and is re-planned) while it is busy.
+    modem: Modem,
+    dt: f64,
 }
 
 impl UsvComputer {
@@ -45,6 +49,8 @@ impl UsvComputer {
             estimate: sc.prior(f as usize),
             estimate_override: None,
             mtp_override: [None; UUVS_PER_FORMATION],
+            modem: Modem::new(&sc.links.acoustic, VehicleId::Usv { f }),
+            dt: sc.mission.dt,
         }
     }
 
@@ -123,13 +129,20 @@ impl UsvComputer {
             }
             let changed = wps != self.last_sent[i].0;
             if changed || tick >= self.last_sent[i].1 + RESEND_EVERY {
-                if changed {
-                    self.seq[i] += 1;
-                }
+                let seq = self.seq[i] + u32::from(changed);
                 let msg = LinkMsg::Mtp(MtpCommand {
-                    seq: self.seq[i],
+                    seq,
                     waypoints: wps.clone(),
                 });
+                let (now, next) = (tick as f64 * self.dt, (tick + 1) as f64 * self.dt);
+                let me = VehicleId::Usv { f: self.f };
+                if !self
+                    .modem
+                    .try_send(now, next, || wire::encode_link(tick, me, &msg).len())
+                {
+                    continue;
+                }
+                self.seq[i] = seq;
                 frames.push(Outgoing {
                     dst: VehicleId::Uuv {
                         f: self.f,

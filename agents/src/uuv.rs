@@ -8,8 +8,9 @@
 
 use crate::control::{ideal_step, GeometricController, MovingController};
 use crate::outbox::{to_f32, Outbox, Outgoing};
+use hhma_links::mac::Modem;
 use hhma_links::msg::{Command, LinkMsg, MtpCommand, UuvReport, UuvSensors};
-use hhma_links::VehicleId;
+use hhma_links::{wire, VehicleId};
 use hhma_sim::config::{Motion, Scenario};
 use hhma_sim::geom::Vec3;
 use std::collections::VecDeque;
@@ -53,6 +54,8 @@ pub struct UuvComputer {
     reached: VecDeque<[f32; 3]>,
     last_seq: Option<u32>,
     last_heard: Option<u64>,
+    /// Its acoustic modem: a report is skipped while the previous one is on air.
+    modem: Modem,
 }
 
 impl UuvComputer {
@@ -79,6 +82,7 @@ impl UuvComputer {
             reached: VecDeque::new(),
             last_seq: None,
             last_heard: None,
+            modem: Modem::new(&sc.links.acoustic, id),
         }
     }
 
@@ -170,18 +174,22 @@ impl UuvComputer {
                 }
             }
         };
-        let report = UuvReport {
+        let msg = LinkMsg::Report(UuvReport {
             tick,
             pose: to_f32(&s.pose),
             vel: to_f32(&s.vel),
             kappa: to_f32(&s.kappa),
-        };
+        });
+        let (now, next) = (tick as f64 * self.set.dt, (tick + 1) as f64 * self.set.dt);
+        let send = self
+            .modem
+            .try_send(now, next, || wire::encode_link(tick, self.id, &msg).len());
         Outbox {
             command,
-            frames: vec![Outgoing {
-                dst: self.usv,
-                msg: LinkMsg::Report(report),
-            }],
+            frames: send
+                .then_some(Outgoing { dst: self.usv, msg })
+                .into_iter()
+                .collect(),
         }
     }
 }

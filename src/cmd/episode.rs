@@ -70,13 +70,15 @@ pub fn print_summary(sc: &Scenario, ep: &EpisodeResult) {
     );
     for (link, r) in &ep.links {
         println!(
-            "  {link:>8}: sent {} delivered {} dropped {} (range {}, loss {}, collision {})",
+            "  {link:>8}: sent {} delivered {} dropped {} (range {}, loss {}, collision {}, half-duplex {}), in flight at the end {}",
             r.sent,
             r.delivered,
-            r.dropped_range + r.dropped_loss + r.dropped_collision,
+            r.dropped(),
             r.dropped_range,
             r.dropped_loss,
-            r.dropped_collision
+            r.dropped_collision,
+            r.dropped_half_duplex,
+            r.in_flight
         );
     }
     let dists: Vec<String> = ep
