@@ -1,8 +1,10 @@
 //! Per-planner summary statistics of an evaluation.
 
 use hhma_agents::mission::EpisodeResult;
+use hhma_links::emulator::LinkTotals;
 use hhma_links::stats::quantile;
 use serde::Serialize;
+use std::collections::BTreeMap;
 
 /// Table I's buffer size (max steps): the horizon the paper trained its search for.
 pub const PAPER_HORIZON_S: f64 = 640.0;
@@ -24,6 +26,8 @@ pub struct PlannerStats {
     pub frames_sent: u64,
     pub frames_delivered: u64,
     pub frames_dropped: u64,
+    /// Per link (`acoustic`, `rf`), every frame's fate summed over the episodes.
+    pub links: BTreeMap<String, LinkTotals>,
     /// Policy actions replaced by a safe default, over all episodes.
     pub policy_fallbacks: u64,
 }
@@ -49,6 +53,15 @@ impl PlannerStats {
             frames_sent: frames(|r| r.sent),
             frames_delivered: frames(|r| r.delivered),
             frames_dropped: frames(|r| r.dropped()),
+            links: eps
+                .iter()
+                .flat_map(|e| &e.links)
+                .fold(BTreeMap::new(), |mut m, (link, r)| {
+                    m.entry(link.clone())
+                        .or_insert_with(LinkTotals::default)
+                        .add(r);
+                    m
+                }),
             policy_fallbacks: eps.iter().map(|e| e.policy_fallbacks).sum(),
         }
     }

@@ -232,6 +232,32 @@ impl LinkReport {
     }
 }
 
+/// The frame counters of many episodes on one link, summed (eval.json's
+/// per-link fates: where a planner's frames went).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LinkTotals {
+    pub sent: u64,
+    pub delivered: u64,
+    pub dropped_range: u64,
+    pub dropped_loss: u64,
+    pub dropped_collision: u64,
+    pub dropped_half_duplex: u64,
+    pub in_flight: u64,
+}
+
+impl LinkTotals {
+    /// Adds one episode's report.
+    pub fn add(&mut self, r: &LinkReport) {
+        self.sent += r.sent;
+        self.delivered += r.delivered;
+        self.dropped_range += r.dropped_range;
+        self.dropped_loss += r.dropped_loss;
+        self.dropped_collision += r.dropped_collision;
+        self.dropped_half_duplex += r.dropped_half_duplex;
+        self.in_flight += r.in_flight;
+    }
+}
+
 impl LinkStats {
     /// The summary numbers, with mean and p99 evaluated now.
     pub fn report(&self) -> LinkReport {

@@ -17,6 +17,9 @@ pub const SLOTS_PER_FORMATION: u64 = 4;
 pub struct Schedule {
     mac: Mac,
     slot: f64,
+    /// The end of each slot kept clear so the last frame has landed before the
+    /// next slot opens: the sound's travel over `d_max` (0 without a range gate).
+    guard: f64,
     backoff: f64,
 }
 
@@ -29,6 +32,7 @@ impl Schedule {
             } else {
                 auto_slot(cfg)
             },
+            guard: travel(cfg),
             backoff: cfg.backoff,
         }
     }
@@ -40,8 +44,8 @@ impl Schedule {
 
     /// The earliest time ≥ `t` at which `v` may start a frame lasting
     /// `airtime` s, before any ALOHA backoff. Under TDMA that is inside `v`'s
-    /// own slot with the frame ending by the slot's end; a frame longer than a
-    /// slot starts at a slot's start and overruns it.
+    /// own slot with the frame leaving the air by the slot's end less the guard;
+    /// a frame longer than that starts at a slot's start and overruns it.
     pub fn start(&self, v: VehicleId, t: f64, airtime: f64) -> f64 {
         if self.mac != Mac::Tdma {
             return t;
@@ -52,8 +56,9 @@ impl Schedule {
         loop {
             let open = k * cycle + offset;
             let s = t.max(open);
-            let fits = if airtime <= self.slot {
-                s + airtime <= open + self.slot
+            let room = self.slot - self.guard;
+            let fits = if airtime <= room {
+                s + airtime <= open + room
             } else {
                 s == open
             };
@@ -94,12 +99,16 @@ fn auto_slot(cfg: &AcousticConfig) -> f64 {
         .map(|(v, m)| wire::encode_link(u64::MAX, *v, m).len())
         .max()
         .unwrap_or(0);
-    let travel = if cfg.d_max.is_finite() {
+    acoustic::channel(cfg).airtime(bytes) + travel(cfg)
+}
+
+/// How long sound takes over the range gate `d_max` (0 when there is none).
+fn travel(cfg: &AcousticConfig) -> f64 {
+    if cfg.d_max.is_finite() {
         cfg.d_max / cfg.sound_speed
     } else {
         0.0
-    };
-    acoustic::channel(cfg).airtime(bytes) + travel
+    }
 }
 
 /// A vehicle's TDMA slot: the USV slot 0, UUV i slot i.
@@ -200,7 +209,11 @@ mod tests {
             ..tdma(0.0)
         };
         let s = Schedule::new(&a);
-        assert!((s.slot() - (8.0 * 84.0 / 80.0 + 0.2)).abs() < 1e-9, "{}", s.slot());
+        assert!(
+            (s.slot() - (8.0 * 84.0 / 80.0 + 0.2)).abs() < 1e-9,
+            "{}",
+            s.slot()
+        );
     }
 
     /// 80 bit/s, a 68-byte frame: 6.8 s on air. Ticks of 1 s.
