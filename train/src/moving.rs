@@ -108,6 +108,27 @@ impl MovingEnv {
             .sqrt()
     }
 
+    /// [`Env::step`] for an action from outside the trainer (the Python
+    /// package): one the moving contract refuses (NaN, infinite, out of bounds,
+    /// wrong width) is replaced by the brake, as the agents' guard does; the
+    /// flag says whether it was.
+    pub fn step_checked(&mut self, action: &[f32]) -> (Transition, bool) {
+        if Role::Moving.check_action(action).is_ok() {
+            return (self.step(action), false);
+        }
+        let brake = GeometricController {
+            limits: self.cfg.limits.clone(),
+            dt: DT,
+        };
+        let s = UuvSensors {
+            pose: self.uuv.pose,
+            vel: self.uuv.vel,
+            kappa: [0.0; 4],
+        };
+        let a = brake.hold(&s).map(|x| x as f32);
+        (self.step(&a), true)
+    }
+
     fn point_in_cube(&mut self) -> [f64; 3] {
         let (lo, hi) = (self.cfg.cube_lo, self.cfg.cube_hi);
         std::array::from_fn(|k| self.rng.random_range(lo[k]..=hi[k]))
@@ -253,14 +274,16 @@ impl MovingTrainConfig {
 
     /// Training environments: env `e` draws from stream ("train.moving.env", e).
     pub fn train_envs(&self) -> Vec<MovingEnv> {
-        (0..self.ppo.n_envs)
-            .map(|e| {
-                MovingEnv::new(
-                    self.env.clone(),
-                    stream(self.seed, "train.moving.env", e as u64),
-                )
-            })
-            .collect()
+        (0..self.ppo.n_envs).map(|e| self.train_env(e)).collect()
+    }
+
+    /// Training environment `e` of this run's seed (what the Python package
+    /// steps, so its episodes are the trainer's).
+    pub fn train_env(&self, e: usize) -> MovingEnv {
+        MovingEnv::new(
+            self.env.clone(),
+            stream(self.seed, "train.moving.env", e as u64),
+        )
     }
 
     /// Evaluation episodes: episode `i` draws from stream ("eval.moving", i) of `eval_seed`.
