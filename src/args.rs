@@ -8,7 +8,7 @@ use hhma_agents::policy::{PolicyFiles, Role};
 use hhma_links::LinkConfig;
 use hhma_node::policies::PolicyArgs;
 use hhma_node::usage;
-use hhma_sim::config::{Motion, Scenario};
+use hhma_sim::config::{parse_value, Motion, Scenario};
 use std::path::{Path, PathBuf};
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -36,8 +36,8 @@ pub struct EpisodeArgs {
     /// physical) or a TOML file (replaces the scenario's `[links]`).
     #[arg(long)]
     links: Option<String>,
-    /// Set one numeric scenario key, e.g. `--set sonar.range=40` or
-    /// `--set target.drift_speed=0.5` (repeatable; applied after `--links`).
+    /// Set one scenario key, e.g. `--set sonar.range=40` or
+    /// `--set mission.motion=ideal` (repeatable; applied after `--links`).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
     #[command(flatten)]
@@ -63,16 +63,13 @@ impl EpisodeArgs {
             sc.links = link_preset(name)?;
         }
         for kv in &self.set {
-            let (key, value) = kv
-                .split_once('=')
-                .and_then(|(k, v)| Some((k.trim(), v.trim().parse::<f64>().ok()?)))
-                .ok_or_else(|| {
-                    usage(format!(
-                        "--set {kv:?}: expected KEY=NUMBER, e.g. sonar.range=40"
-                    ))
-                })?;
+            let (key, value) = kv.split_once('=').ok_or_else(|| {
+                usage(format!(
+                    "--set {kv:?}: expected KEY=VALUE, e.g. sonar.range=40"
+                ))
+            })?;
             sc = sc
-                .with_number(key, value, Path::new("--set"))
+                .with_value(key.trim(), parse_value(value), Path::new("--set"))
                 .map_err(usage)?;
         }
         Ok(sc)

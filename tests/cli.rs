@@ -130,7 +130,7 @@ fn eval_json_is_identical_across_runs_and_thread_counts() {
 }
 
 #[test]
-fn sweep_rejects_unknown_and_non_numeric_keys() {
+fn sweep_rejects_unknown_keys_and_values_of_the_wrong_type() {
     let out = hhma(&[
         "sweep",
         "--param",
@@ -150,7 +150,7 @@ fn sweep_rejects_unknown_and_non_numeric_keys() {
         "--episodes",
         "1",
     ]);
-    assert_usage_error(&out, &["mission.motion", "not a numeric key"]);
+    assert_usage_error(&out, &["mission.motion", "takes a string such as", "not 1"]);
 }
 
 #[test]

@@ -250,18 +250,29 @@ impl Scenario {
                 },
             }
         })?;
-        sc.validate().map_err(|b| ConfigError::Invalid {
+        sc.validated(file)
+    }
+
+    fn validated(self, file: &Path) -> Result<Self, ConfigError> {
+        self.validate().map_err(|b| ConfigError::Invalid {
             file: file.into(),
             key: b.key,
             value: b.value,
             allowed: b.allowed,
         })?;
-        Ok(sc)
+        Ok(self)
     }
 
-    /// This scenario with the numeric key `dotted` (e.g. `mission.max_time`) set to
-    /// `value`, validated again. Used by parameter sweeps.
-    pub fn with_number(&self, dotted: &str, value: f64, file: &Path) -> Result<Self, ConfigError> {
+    /// This scenario with the key `dotted` (e.g. `mission.max_time`,
+    /// `mission.motion`) set to `value`, validated again: the `--set` and
+    /// `hhma sweep` overrides. The value must have the key's type; a whole
+    /// number also sets an integer key.
+    pub fn with_value(
+        &self,
+        dotted: &str,
+        value: toml::Value,
+        file: &Path,
+    ) -> Result<Self, ConfigError> {
         let err = |message: String| ConfigError::Override {
             file: file.into(),
             key: dotted.into(),
@@ -284,20 +295,16 @@ impl Scenario {
                 _ => return Err(err("no such key in the scenario".into())),
             };
         }
-        match slot {
-            toml::Value::Float(f) => *f = value,
-            toml::Value::Integer(i) if value.fract() == 0.0 => *i = value as i64,
-            toml::Value::Integer(_) => {
-                return Err(err(format!("takes whole numbers, not {value}")))
-            }
-            _ => return Err(err("is not a numeric key".into())),
-        }
-        let table = match root {
-            toml::Value::Table(t) => t,
-            _ => unreachable!("a scenario serialises to a table"),
-        };
-        let text = toml::to_string(&table).unwrap_or_default();
-        Self::from_table(table, &text, file)
+        *slot = retyped(slot, value).map_err(err)?;
+        // Named for the key, not for a line: the text deserialised is not the file's.
+        Scenario::deserialize(root)
+            .map_err(|e| err(one_line(e.message())))?
+            .validated(file)
+    }
+
+    /// [`Scenario::with_value`] with a number.
+    pub fn with_number(&self, dotted: &str, value: f64, file: &Path) -> Result<Self, ConfigError> {
+        self.with_value(dotted, toml::Value::Float(value), file)
     }
 
     fn validate(&self) -> Result<(), Bad> {
@@ -451,6 +458,50 @@ impl Scenario {
     }
 }
 
+/// `new` as the value of a key that holds `old`: the same type, or a whole
+/// number for an integer key; otherwise why not.
+fn retyped(old: &toml::Value, new: toml::Value) -> Result<toml::Value, String> {
+    use toml::Value as V;
+    Ok(match (old, new) {
+        (V::Float(_), V::Float(x)) => V::Float(x),
+        (V::Float(_), V::Integer(i)) => V::Float(i as f64),
+        (V::Integer(_), V::Integer(i)) => V::Integer(i),
+        (V::Integer(_), V::Float(x)) if x.fract() == 0.0 => V::Integer(x as i64),
+        (V::Integer(_), V::Float(x)) => return Err(format!("takes whole numbers, not {x}")),
+        (V::Float(_) | V::Integer(_), new) => {
+            return Err(format!("takes a number, not {}", shown(&new)))
+        }
+        (V::String(_), V::String(t)) => V::String(t),
+        (V::String(s), new) => {
+            return Err(format!("takes a string such as {s:?}, not {}", shown(&new)))
+        }
+        (V::Boolean(_), V::Boolean(b)) => V::Boolean(b),
+        (V::Boolean(_), new) => return Err(format!("takes true or false, not {}", shown(&new))),
+        _ => return Err("holds a table or list, not one value: set one of its keys".into()),
+    })
+}
+
+/// A value as a user would type it: `3`, not TOML's `3.0`.
+fn shown(v: &toml::Value) -> String {
+    match v {
+        toml::Value::Float(x) => x.to_string(),
+        v => v.to_string(),
+    }
+}
+
+/// A command-line value as TOML: a number if it reads as one (`inf` too),
+/// `true` or `false`, else a string — what `--set` and `hhma sweep --values` take.
+pub fn parse_value(text: &str) -> toml::Value {
+    let text = text.trim();
+    if let Ok(x) = text.parse::<f64>() {
+        toml::Value::Float(x)
+    } else if let Ok(b) = text.parse::<bool>() {
+        toml::Value::Boolean(b)
+    } else {
+        toml::Value::String(text.into())
+    }
+}
+
 fn one_line(s: &str) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
 }
@@ -542,14 +593,59 @@ mod tests {
             .to_string()
             .contains("no such key"));
         assert!(sc
-            .with_number("mission.motion", 1.0, f)
-            .unwrap_err()
-            .to_string()
-            .contains("not a numeric"));
-        assert!(sc
             .with_number("sonar.range", -1.0, f)
             .unwrap_err()
             .to_string()
             .contains("sonar.range"));
+    }
+
+    #[test]
+    fn with_value_sets_keys_of_every_type_and_refuses_the_wrong_type() {
+        let sc = Scenario::default();
+        let f = Path::new("x.toml");
+        let set = |key: &str, text: &str| sc.with_value(key, parse_value(text), f);
+        let err = |key: &str, text: &str| set(key, text).unwrap_err().to_string();
+        assert_eq!(
+            set("mission.motion", "ideal").unwrap().mission.motion,
+            Motion::Ideal
+        );
+        assert_eq!(set("uuv.substeps", "4").unwrap().uuv.substeps, 4);
+        assert_eq!(
+            set("links.acoustic.d_max", "inf")
+                .unwrap()
+                .links
+                .acoustic
+                .d_max,
+            f64::INFINITY
+        );
+        assert_eq!(
+            err("mission.max_time", "abc"),
+            "x.toml: `mission.max_time`: takes a number, not \"abc\""
+        );
+        assert_eq!(
+            err("mission.motion", "3"),
+            "x.toml: `mission.motion`: takes a string such as \"kinematic\", not 3"
+        );
+        assert_eq!(
+            err("uuv.substeps", "2.5"),
+            "x.toml: `uuv.substeps`: takes whole numbers, not 2.5"
+        );
+        let e = err("mission.motion", "warp");
+        assert!(
+            e.starts_with("x.toml: `mission.motion`: unknown variant `warp`")
+                && e.contains("ideal"),
+            "{e}"
+        );
+        assert!(err("mission", "1").contains("set one of its keys"));
+    }
+
+    #[test]
+    fn parse_value_reads_numbers_booleans_and_names() {
+        use toml::Value as V;
+        assert_eq!(parse_value("0.3"), V::Float(0.3));
+        assert_eq!(parse_value(" 80 "), V::Float(80.0));
+        assert_eq!(parse_value("inf"), V::Float(f64::INFINITY));
+        assert_eq!(parse_value("true"), V::Boolean(true));
+        assert_eq!(parse_value("ideal"), V::String("ideal".into()));
     }
 }
