@@ -29,7 +29,8 @@ enum Cmd {
     Eval(cmd::eval::Args),
     /// Run one episode, print its summary and plot its trajectories.
     Episode(cmd::episode::Args),
-    /// Sweep one numeric scenario key (e.g. links.acoustic.loss) over values.
+    /// Sweep one or two scenario keys (e.g. links.acoustic.loss) over values:
+    /// line plots for one, a heatmap per planner for two.
     Sweep(cmd::sweep::Args),
     /// Rehearse: the sim and one process per vehicle over Zenoh on loopback
     /// (or, with --in-process, the same episodes in this process).

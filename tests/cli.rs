@@ -151,6 +151,38 @@ fn sweep_rejects_unknown_keys_and_values_of_the_wrong_type() {
         "1",
     ]);
     assert_usage_error(&out, &["mission.motion", "takes a string such as", "not 1"]);
+    let out = hhma(&[
+        "sweep",
+        "--param",
+        "mission.max_time",
+        "--values",
+        "100,fast",
+        "--episodes",
+        "1",
+    ]);
+    assert_usage_error(&out, &["mission.max_time", "takes a number, not \"fast\""]);
+}
+
+#[test]
+fn sweep_pairs_each_param_with_its_own_values() {
+    let out = hhma(&[
+        "sweep",
+        "--param",
+        "links.acoustic.loss",
+        "--values",
+        "0,0.5",
+        "--param",
+        "mission.motion",
+        "--episodes",
+        "1",
+    ]);
+    assert_usage_error(&out, &["got 2 --param and 1 --values"]);
+    let three: Vec<&str> = ["links.acoustic.loss", "usv.d_max", "sonar.range"]
+        .into_iter()
+        .flat_map(|k| ["--param", k, "--values", "1"])
+        .collect();
+    let out = hhma(&[&["sweep"][..], &three[..]].concat());
+    assert_usage_error(&out, &["one or two --param", "got 3"]);
 }
 
 #[test]
@@ -175,6 +207,119 @@ fn sweep_writes_csv_and_png() {
     let csv = std::fs::read_to_string(d.join("sweep.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3, "{csv}");
     assert!(d.join("sweep.png").metadata().unwrap().len() > 10_000);
+}
+
+fn assert_png(file: &Path) {
+    let bytes = std::fs::read(file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+    assert!(
+        bytes.starts_with(b"\x89PNG\r\n\x1a\n"),
+        "{}",
+        file.display()
+    );
+    assert!(
+        bytes.len() > 10_000,
+        "{}: {} bytes",
+        file.display(),
+        bytes.len()
+    );
+}
+
+/// A string-valued key sweeps as well as a number; one key plots its values
+/// as categories.
+#[test]
+fn sweep_over_a_string_key_plots_its_values_as_categories() {
+    let d = scratch("sweep-motion");
+    let out = hhma(&[
+        "sweep",
+        "--param",
+        "mission.motion",
+        "--values",
+        "ideal,kinematic",
+        "--planner",
+        "oracle",
+        "--episodes",
+        "2",
+        "--max-time",
+        "200",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    let csv = std::fs::read_to_string(d.join("sweep.csv")).unwrap();
+    let keys: Vec<&str> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    assert_eq!(keys, ["ideal", "kinematic"], "{csv}");
+    assert_png(&d.join("sweep.png"));
+}
+
+/// Two keys: a CSV row per (A, B, planner), A outermost, and one heatmap per planner.
+#[test]
+fn two_key_sweep_writes_every_cell_and_a_heatmap_per_planner() {
+    let d = scratch("sweep-2d");
+    let out = hhma(&[
+        "sweep",
+        "--param",
+        "links.acoustic.loss",
+        "--values",
+        "0,0.5",
+        "--param",
+        "mission.motion",
+        "--values",
+        "ideal,kinematic",
+        "--planner",
+        "oracle,parallel",
+        "--episodes",
+        "2",
+        "--max-time",
+        "200",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("links.acoustic.loss = 0.5, mission.motion = ideal (3/4)"),
+        "{err}"
+    );
+    let csv = std::fs::read_to_string(d.join("sweep.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert!(
+        lines
+            .next()
+            .unwrap()
+            .starts_with("links.acoustic.loss,mission.motion,planner,episodes,success_rate,"),
+        "{csv}"
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    for planner in ["oracle", "parallel"] {
+        let cells: Vec<(&str, &str)> = rows
+            .iter()
+            .filter(|r| r[2] == planner)
+            .map(|r| (r[0], r[1]))
+            .collect();
+        assert_eq!(
+            cells,
+            [
+                ("0", "ideal"),
+                ("0", "kinematic"),
+                ("0.5", "ideal"),
+                ("0.5", "kinematic")
+            ],
+            "{planner}: {csv}"
+        );
+        assert!(rows.iter().filter(|r| r[2] == planner).all(|r| r[3] == "2"));
+        assert_png(&d.join(format!("sweep-{planner}.png")));
+    }
+    assert_eq!(rows.len(), 8, "{csv}");
+    assert!(!d.join("sweep.png").exists(), "two keys plot heatmaps only");
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        table.starts_with("| links.acoustic.loss | mission.motion | planner |"),
+        "{table}"
+    );
 }
 
 #[test]
