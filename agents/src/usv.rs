@@ -119,7 +119,13 @@ impl UsvComputer {
             self.estimate = e.map(|x| x as f64);
         }
         let mut frames = Vec::new();
-        for i in 0..UUVS_PER_FORMATION {
+        let mut order: [usize; UUVS_PER_FORMATION] = std::array::from_fn(|i| i);
+        if self.modem.is_shared() {
+            // One modem for three UUVs: the one served longest ago goes first,
+            // so a UUV whose plan changes every tick cannot starve the others.
+            order.sort_by_key(|&i| self.last_sent[i].1);
+        }
+        for i in order {
             if let Some(p) = self.mtp_override[i] {
                 plan.waypoints[i] = vec![p];
             }

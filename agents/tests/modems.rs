@@ -4,7 +4,7 @@
 //! arrives at a transmitting modem; without a MAC the formation's modems, all
 //! sending at tick instants, collide.
 
-use hhma_agents::mission::{run_episode, EpisodeSpec};
+use hhma_agents::mission::{run_episode, EpisodeResult, EpisodeSpec};
 use hhma_agents::planner::PlannerKind;
 use hhma_agents::policy::PolicyFiles;
 use hhma_links::config::Mac;
@@ -15,6 +15,11 @@ use hhma_sim::config::Scenario;
 use std::path::Path;
 
 fn acoustic(mac: Mac, planner: PlannerKind, seed: u64) -> (LinkReport, Scenario) {
+    let (r, sc) = episode(mac, planner, seed);
+    (r.links["acoustic"].clone(), sc)
+}
+
+fn episode(mac: Mac, planner: PlannerKind, seed: u64) -> (EpisodeResult, Scenario) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let mut sc = Scenario::from_file(&root.join("configs/paper.toml")).unwrap();
     sc.links = LinkConfig::from_toml_file(root.join("configs/links/nanomodem.toml")).unwrap();
@@ -30,7 +35,7 @@ fn acoustic(mac: Mac, planner: PlannerKind, seed: u64) -> (LinkReport, Scenario)
         record: false,
     })
     .unwrap();
-    (r.links["acoustic"].clone(), sc)
+    (r, sc)
 }
 
 #[test]
@@ -64,4 +69,21 @@ fn tdma_keeps_the_formation_collision_free() {
 fn without_a_mac_the_formation_collides() {
     let (a, _) = acoustic(Mac::None, PlannerKind::Parallel, 3);
     assert!(a.dropped_collision > a.delivered, "{a:?}");
+}
+
+/// The oracle re-plans every UUV's waypoints every tick, but the USV's modem
+/// sends one MTP per TDMA cycle: the UUV served longest ago goes first, so
+/// all three move and the target is found (seed 14 once left two UUVs
+/// waiting for good while the first took every slot).
+#[test]
+fn one_modem_serves_all_three_uuvs() {
+    for seed in [14, 15, 16] {
+        let (r, _) = episode(Mac::Tdma, PlannerKind::Oracle, seed);
+        assert!(
+            r.uuv_distances.iter().all(|&d| d > 10.0),
+            "seed {seed}: {:?}",
+            r.uuv_distances
+        );
+        assert!(r.success, "seed {seed}");
+    }
 }

@@ -144,6 +144,11 @@ impl Modem {
         }
     }
 
+    /// Whether the modem is modelled (half-duplex): sends may have to wait.
+    pub fn is_shared(&self) -> bool {
+        self.half_duplex
+    }
+
     /// Whether to send a frame of `bytes()` bytes at `now` (the next tick is at
     /// `next`); if so the modem is booked for it. `bytes` is only evaluated when
     /// the modem is modelled.
