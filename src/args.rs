@@ -33,7 +33,8 @@ pub struct EpisodeArgs {
     #[arg(long)]
     seed: Option<u64>,
     /// Link preset: a name in configs/links/ (ideal, paper, lossy, harsh,
-    /// physical) or a TOML file (replaces the scenario's `[links]`).
+    /// physical, and the modems whoi-micromodem, nanomodem, evologics-s2c) or a
+    /// TOML file (replaces the scenario's `[links]`).
     #[arg(long)]
     links: Option<String>,
     /// Set one scenario key, e.g. `--set sonar.range=40` or

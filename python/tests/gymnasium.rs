@@ -36,7 +36,11 @@ fn package() -> PathBuf {
         .parent()
         .unwrap()
         .join("lib_hhma.so");
-    assert!(so.is_file(), "{} missing: cargo builds it with this test", so.display());
+    assert!(
+        so.is_file(),
+        "{} missing: cargo builds it with this test",
+        so.display()
+    );
     std::fs::copy(&so, pkg.join("_hhma.abi3.so")).unwrap();
     dir
 }
