@@ -200,7 +200,11 @@ mod tests {
             ..tdma(0.0)
         };
         let s = Schedule::new(&a);
-        assert!((s.slot() - (8.0 * 84.0 / 80.0 + 0.2)).abs() < 1e-9, "{}", s.slot());
+        assert!(
+            (s.slot() - (8.0 * 84.0 / 80.0 + 0.2)).abs() < 1e-9,
+            "{}",
+            s.slot()
+        );
     }
 
     /// 80 bit/s, a 68-byte frame: 6.8 s on air. Ticks of 1 s.
