@@ -215,6 +215,31 @@ fn other_contract_version_is_refused() {
 }
 
 #[test]
+fn an_opset_outside_the_contract_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, path) = exported(dir.path(), Role::Moving, 1);
+    for (domain, version, found) in [
+        ("", 16, Some(16)),
+        ("ai.onnx", 22, Some(22)),
+        ("com.example", 1, None),
+    ] {
+        edit_model(&path, |m| {
+            m.opset_import[0].domain = domain.into();
+            m.opset_import[0].version = version;
+        });
+        let err = load_err(&path, Role::Moving);
+        assert!(
+            matches!(err, PolicyError::Opset { found: f, .. } if f == found),
+            "{err}"
+        );
+        assert!(
+            err.to_string().contains("opset 17–21"),
+            "names the range: {err}"
+        );
+    }
+}
+
+#[test]
 fn other_observation_layout_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let (_, path) = exported(dir.path(), Role::Moving, 1);

@@ -9,6 +9,7 @@
 
 use std::f32::consts::PI;
 use std::fmt;
+use std::ops::RangeInclusive;
 
 use super::PolicyError;
 
@@ -25,6 +26,10 @@ pub const META_OBS_LAYOUT: &str = "hhma.obs_layout";
 /// The contract version this runtime implements; bumped on any change of
 /// names, shapes, layouts or units so old files are refused, not misread.
 pub const CONTRACT_VERSION: &str = "2";
+/// Default-domain (`ai.onnx`) opsets a policy file may import: the ones both
+/// engines are verified to run (agents/tests/policy_opsets.rs). 17 is the
+/// exporter's; 18–21 are what PyTorch's exporters write.
+pub const OPSETS: RangeInclusive<i64> = 17..=21;
 /// What to do with a file of an older contract, quoted by the load error.
 pub const RETRAIN_HINT: &str = "contract 1 policies saw π^M positions in the earth frame; \
 retrain with `hhma train moving` / `hhma train search` or re-export with the new layouts \

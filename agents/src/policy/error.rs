@@ -7,8 +7,8 @@
 use std::path::PathBuf;
 
 use super::contract::{
-    Role, CONTRACT_VERSION, INPUT_NAME, META_CONTRACT, META_OBS_LAYOUT, META_ROLE, OUTPUT_NAME,
-    RETRAIN_HINT,
+    Role, CONTRACT_VERSION, INPUT_NAME, META_CONTRACT, META_OBS_LAYOUT, META_ROLE, OPSETS,
+    OUTPUT_NAME, RETRAIN_HINT,
 };
 use super::runtime::Backend;
 
@@ -65,6 +65,10 @@ pub enum PolicyError {
         role: Role,
         found: String,
     },
+
+    /// The file imports a default-domain opset outside [`OPSETS`] (or none).
+    #[error("{}: imports {}; policy files use ai.onnx opset {}–{}, which both ONNX Runtime and tract run; export with an opset in that range (torch.onnx.export(..., opset_version=18))", path.display(), found.map_or("no ai.onnx opset".to_string(), |v| format!("ai.onnx opset {v}")), OPSETS.start(), OPSETS.end())]
+    Opset { path: PathBuf, found: Option<i64> },
 
     /// The graph's inputs or outputs are not exactly one `obs` and one `action`.
     #[error("{}: {reason}; {}", path.display(), role.contract())]

@@ -16,7 +16,8 @@ use onnx_proto::{
 use prost::Message;
 
 use super::contract::{
-    Role, CONTRACT_VERSION, INPUT_NAME, META_CONTRACT, META_OBS_LAYOUT, META_ROLE, OUTPUT_NAME,
+    Role, CONTRACT_VERSION, INPUT_NAME, META_CONTRACT, META_OBS_LAYOUT, META_ROLE, OPSETS,
+    OUTPUT_NAME,
 };
 use super::PolicyError;
 
@@ -149,6 +150,8 @@ pub(crate) fn validate(
         }
     }
 
+    check_opset(path, proto)?;
+
     let graph = proto
         .graph
         .as_ref()
@@ -232,6 +235,23 @@ pub(crate) fn validate(
             .map(|t| t.dims.iter().map(|&d| d.max(0) as usize).product::<usize>())
             .sum(),
     })
+}
+
+/// Checks that the model imports a default-domain opset within [`OPSETS`];
+/// other domains are left to the engines (PyTorch imports its own, unused).
+pub(crate) fn check_opset(path: &Path, proto: &ModelProto) -> Result<(), PolicyError> {
+    let found = proto
+        .opset_import
+        .iter()
+        .find(|o| o.domain.is_empty() || o.domain == "ai.onnx")
+        .map(|o| o.version);
+    match found {
+        Some(v) if OPSETS.contains(&v) => Ok(()),
+        found => Err(PolicyError::Opset {
+            path: path.to_path_buf(),
+            found,
+        }),
+    }
 }
 
 /// The one tensor of `sigs`, which must be called `name`.
