@@ -85,7 +85,7 @@ impl MlpPolicy {
             "{} floats are not whole rows of {obs_dim}",
             obs.len()
         );
-        let scale = self.action_scale();
+        let scale = half_range(&self.action_low, &self.action_high);
         let mut out = Vec::with_capacity(obs.len() / obs_dim * self.role.act_dim());
         for row in obs.chunks_exact(obs_dim) {
             out.extend(
@@ -243,34 +243,20 @@ impl MlpPolicy {
         Ok(())
     }
 
-    /// Half the action range; the graph stores exactly these values so the
-    /// reference and the file compute the same floats.
-    fn action_scale(&self) -> Vec<f32> {
-        self.action_high
-            .iter()
-            .zip(&self.action_low)
-            .map(|(&h, &l)| 0.5 * (h - l))
-            .collect()
-    }
-
     /// Builds the ONNX model proto (see the type's doc for the graph).
     fn to_model(&self, extra_metadata: &[(String, String)]) -> Result<ModelProto, PolicyError> {
         self.validate()?;
-        let reserved = [META_ROLE, META_CONTRACT, META_OBS_LAYOUT];
-        if let Some((key, _)) = extra_metadata
-            .iter()
-            .find(|(k, _)| reserved.contains(&k.as_str()))
-        {
-            return Err(PolicyError::ReservedMetadata { key: key.clone() });
-        }
+        let metadata_props = contract_metadata(self.role, extra_metadata)?;
         let role = self.role;
+        // The last layer's tanh, `t{last}`, is where the unscaling starts.
+        let squashed = format!("t{}", self.layers.len() - 1);
+        let (unscale_initializer, unscale_node) =
+            unscale(&squashed, "", &self.action_low, &self.action_high);
         let mut initializer = vec![
             tensor("obs_mean", &[role.obs_dim()], &self.obs_mean),
             tensor("obs_std", &[role.obs_dim()], &self.obs_std),
-            tensor("one", &[1], &[1.0]),
-            tensor("action_low", &[role.act_dim()], &self.action_low),
-            tensor("action_scale", &[role.act_dim()], &self.action_scale()),
         ];
+        initializer.extend(unscale_initializer);
         let mut node = vec![
             op("Sub", &[INPUT_NAME, "obs_mean"], "centred", vec![]),
             op("Div", &["centred", "obs_std"], "x0", vec![]),
@@ -288,21 +274,7 @@ impl MlpPolicy {
             x = format!("t{i}");
             node.push(op("Tanh", &[&z], &x, vec![]));
         }
-        node.extend([
-            op("Add", &[&x, "one"], "unit", vec![]),
-            op("Mul", &["unit", "action_scale"], "offset", vec![]),
-            op("Add", &["action_low", "offset"], OUTPUT_NAME, vec![]),
-        ]);
-        let metadata_props = [
-            (META_ROLE, role.name()),
-            (META_CONTRACT, CONTRACT_VERSION),
-            (META_OBS_LAYOUT, role.obs_layout()),
-        ]
-        .into_iter()
-        .map(|(k, v)| (k.to_string(), v.to_string()))
-        .chain(extra_metadata.iter().cloned())
-        .map(|(key, value)| StringStringEntryProto { key, value })
-        .collect();
+        node.extend(unscale_node);
         Ok(ModelProto {
             ir_version: IR_VERSION,
             opset_import: vec![OperatorSetIdProto {
@@ -353,7 +325,68 @@ pub fn export_onnx(
     })
 }
 
-fn tensor(name: &str, dims: &[usize], values: &[f32]) -> TensorProto {
+/// Half of each action component's range: the factor of the unscaling, which
+/// the graph stores exactly so the reference and the file compute the same floats.
+fn half_range(low: &[f32], high: &[f32]) -> Vec<f32> {
+    high.iter().zip(low).map(|(&h, &l)| 0.5 * (h - l)).collect()
+}
+
+/// The last nodes of every policy graph, `action = low + (x + 1) · (high − low) / 2`,
+/// which maps `x` ∈ [−1, 1] onto [low, high] per component; their constants and
+/// intermediates are named with `prefix`. The exporter ends its graphs with them
+/// after the tanh, and `hhma policy adopt` a network whose actions are normalised,
+/// so both files turn a squashed output into physical units with the same floats.
+pub(super) fn unscale(
+    x: &str,
+    prefix: &str,
+    low: &[f32],
+    high: &[f32],
+) -> (Vec<TensorProto>, Vec<NodeProto>) {
+    let name = |n: &str| format!("{prefix}{n}");
+    let (one, action_low, action_scale) = (name("one"), name("action_low"), name("action_scale"));
+    let (unit, offset) = (name("unit"), name("offset"));
+    let initializer = vec![
+        tensor(&one, &[1], &[1.0]),
+        tensor(&action_low, &[low.len()], low),
+        tensor(&action_scale, &[low.len()], &half_range(low, high)),
+    ];
+    let node = vec![
+        op("Add", &[x, &one], &unit, vec![]),
+        op("Mul", &[&unit, &action_scale], &offset, vec![]),
+        op("Add", &[&action_low, &offset], OUTPUT_NAME, vec![]),
+    ];
+    (initializer, node)
+}
+
+/// The `metadata_props` of a contract file: the three keys the contract owns,
+/// set from `role`, then `extra`, which may not set them. Every writer of
+/// policy files (the exporter, `hhma policy adopt`) declares its file through it.
+pub(super) fn contract_metadata(
+    role: Role,
+    extra: &[(String, String)],
+) -> Result<Vec<StringStringEntryProto>, PolicyError> {
+    if let Some((key, _)) = extra.iter().find(|(k, _)| is_contract_key(k)) {
+        return Err(PolicyError::ReservedMetadata { key: key.clone() });
+    }
+    Ok([
+        (META_ROLE, role.name()),
+        (META_CONTRACT, CONTRACT_VERSION),
+        (META_OBS_LAYOUT, role.obs_layout()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v.to_string()))
+    .chain(extra.iter().cloned())
+    .map(|(key, value)| StringStringEntryProto { key, value })
+    .collect())
+}
+
+/// Whether `key` is one of the metadata keys [`contract_metadata`] sets.
+pub(super) fn is_contract_key(key: &str) -> bool {
+    [META_ROLE, META_CONTRACT, META_OBS_LAYOUT].contains(&key)
+}
+
+/// A float32 initializer.
+pub(super) fn tensor(name: &str, dims: &[usize], values: &[f32]) -> TensorProto {
     TensorProto {
         name: name.into(),
         dims: dims.iter().map(|&d| d as i64).collect(),
@@ -363,7 +396,13 @@ fn tensor(name: &str, dims: &[usize], values: &[f32]) -> TensorProto {
     }
 }
 
-fn op(op_type: &str, inputs: &[&str], output: &str, attribute: Vec<AttributeProto>) -> NodeProto {
+/// A node with one output, named after it.
+pub(super) fn op(
+    op_type: &str,
+    inputs: &[&str],
+    output: &str,
+    attribute: Vec<AttributeProto>,
+) -> NodeProto {
     NodeProto {
         name: output.into(),
         op_type: op_type.into(),
@@ -384,7 +423,7 @@ fn int_attr(name: &str, i: i64) -> AttributeProto {
 }
 
 /// A float32 `[N, width]` graph input or output.
-fn batch_value(name: &str, width: usize) -> ValueInfoProto {
+pub(super) fn batch_value(name: &str, width: usize) -> ValueInfoProto {
     let dim = |value| Dimension {
         value: Some(value),
         denotation: String::new(),
