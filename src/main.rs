@@ -42,6 +42,8 @@ enum Cmd {
     Hcc(cmd::hcc::Args),
     /// Check ONNX policy files against their contract and run them on both backends.
     Inspect(cmd::inspect::Args),
+    /// Policy files from elsewhere: `adopt` makes a PyTorch export a contract file.
+    Policy(cmd::policy::Args),
     /// Train policies offline: `moving` (PPO) or `search` (MPRL: estimating + planning).
     Train(cmd::train::Args),
     /// One echo process of `hhma bench`'s Zenoh floor (started by the bench).
@@ -60,6 +62,7 @@ fn main() -> ExitCode {
         Cmd::Bench(a) => cmd::bench::run(a),
         Cmd::Hcc(a) => cmd::hcc::run(a),
         Cmd::Inspect(a) => cmd::inspect::run(a),
+        Cmd::Policy(a) => cmd::policy::run(a),
         Cmd::Train(a) => cmd::train::run(a),
         Cmd::BenchEcho(a) => hhma_node::floor::echo(a),
     })

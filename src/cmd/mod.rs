@@ -5,6 +5,7 @@ pub mod episode;
 pub mod eval;
 pub mod hcc;
 pub mod inspect;
+pub mod policy;
 pub mod run;
 pub mod sweep;
 pub mod train;

@@ -10,6 +10,7 @@
 use std::f32::consts::PI;
 use std::fmt;
 use std::ops::RangeInclusive;
+use std::str::FromStr;
 
 use super::PolicyError;
 
@@ -90,6 +91,14 @@ impl Role {
             Role::Moving => "moving",
             Role::Estimating => "estimating",
             Role::Planning => "planning",
+        }
+    }
+
+    /// "a" or "an", whichever reads right before the role's name in a message.
+    pub const fn article(self) -> &'static str {
+        match self {
+            Role::Estimating => "an",
+            Role::Moving | Role::Planning => "a",
         }
     }
 
@@ -217,6 +226,16 @@ impl fmt::Display for Role {
     }
 }
 
+/// Parses a role name, for `--role` options.
+impl FromStr for Role {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Role, String> {
+        Role::from_name(s)
+            .ok_or_else(|| format!("unknown role {s:?}; expected moving, estimating or planning"))
+    }
+}
+
 /// Display form of a role's contract (see [`Role::contract`]).
 #[derive(Debug, Clone, Copy)]
 pub struct Contract(Role);
@@ -226,9 +245,10 @@ impl fmt::Display for Contract {
         let r = self.0;
         write!(
             f,
-            "a {r} policy (contract {CONTRACT_VERSION}) takes input `{INPUT_NAME}` float32 [N, {}] ({}) \
+            "{} {r} policy (contract {CONTRACT_VERSION}) takes input `{INPUT_NAME}` float32 [N, {}] ({}) \
              and returns output `{OUTPUT_NAME}` float32 [N, {}] ({}), with metadata {META_ROLE}={r}, \
              {META_CONTRACT}={CONTRACT_VERSION}, {META_OBS_LAYOUT}; positions in {}",
+            r.article(),
             r.obs_dim(),
             r.obs_layout(),
             r.act_dim(),

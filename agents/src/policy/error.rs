@@ -103,6 +103,11 @@ pub enum PolicyError {
         found: String,
     },
 
+    /// A network given to [`adopt`](super::adopt()) that cannot become a policy
+    /// file: what does not fit and how to fix it.
+    #[error("{}: {reason}", path.display())]
+    Adopt { path: PathBuf, reason: String },
+
     /// An [`MlpPolicy`](super::MlpPolicy) whose shapes or values cannot make a valid file.
     #[error("invalid {role} MLP policy: {reason}")]
     InvalidMlp { role: Role, reason: String },

@@ -4,8 +4,10 @@
 //! against the [`Role`]'s [contract](contract) before first use, and runs it
 //! in batches on ONNX Runtime or, built with the `tract` feature, on tract
 //! ([`Policy`]). The trainer writes such
-//! files with [`export_onnx`]; `hhma inspect` reports on one with [`inspect`].
+//! files with [`export_onnx`]; `hhma inspect` reports on one with [`inspect`];
+//! `hhma policy adopt` makes one of another exporter's network with [`adopt()`].
 
+pub mod adopt;
 pub mod contract;
 mod error;
 pub mod export;
@@ -14,6 +16,7 @@ pub mod inspect;
 pub mod model;
 pub mod runtime;
 
+pub use adopt::{adopt, ActionScale, Adoption, Inlined, Squash};
 pub use contract::Role;
 pub use error::PolicyError;
 pub use export::{export_onnx, Dense, MlpPolicy};

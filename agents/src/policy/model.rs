@@ -269,7 +269,8 @@ fn single<'a>(sigs: &'a [TensorSig], name: &str, kind: &str) -> Result<&'a Tenso
 }
 
 impl TensorSig {
-    fn from_proto(v: &ValueInfoProto) -> TensorSig {
+    /// The signature a graph input or output declares.
+    pub(crate) fn from_proto(v: &ValueInfoProto) -> TensorSig {
         let tensor = v.r#type.as_ref().and_then(|t| match &t.value {
             Some(type_proto::Value::TensorType(tensor)) => Some(tensor),
             _ => None,
