@@ -4,43 +4,19 @@
 //! Skipped, with the reason printed, only where no Python exists; a Python
 //! without the pinned packages is a failure pointing at scripts/setup-python.sh.
 
+#[path = "../../tests/python/interpreter.rs"]
+mod interpreter;
 mod policy_support;
 
-use std::path::PathBuf;
-use std::process::Command;
-
 use hhma_agents::policy::{Backend, Policy, Role};
-use policy_support::{exported, max_rel_diff, read_f32, write_f32};
-
-fn repo_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
-/// `.venv/bin/python` when set up, else `python3`; `None` if neither runs.
-fn python() -> Option<PathBuf> {
-    let venv = repo_root().join(".venv/bin/python");
-    let candidate = if venv.is_file() {
-        venv
-    } else {
-        PathBuf::from("python3")
-    };
-    let runs = Command::new(&candidate)
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    runs.then_some(candidate)
-}
+use policy_support::{exported, max_rel_diff, read_f32, repo_root, write_f32};
 
 #[test]
 fn python_onnxruntime_and_checker_agree_with_our_export_and_runtime() {
-    let Some(python) = python() else {
+    let Some(python) = interpreter::python(&repo_root()) else {
         println!("SKIPPED: no Python interpreter (.venv/bin/python or python3) to run tests/python/ort_check.py");
         return;
     };
-    let script = repo_root().join("tests/python/ort_check.py");
     let dir = tempfile::tempdir().unwrap();
     for role in Role::ALL {
         let (reference, path) = exported(dir.path(), role, 5);
@@ -51,22 +27,16 @@ fn python_onnxruntime_and_checker_agree_with_our_export_and_runtime() {
             dir.path().join(format!("{role}.act")),
         );
         write_f32(&obs_path, &obs);
-        let out = Command::new(&python)
-            .arg(&script)
-            .args([&path, &obs_path, &act_path])
-            .arg(role.obs_dim().to_string())
-            .output()
-            .unwrap();
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            out.status.code() != Some(3),
-            "{} lacks the pinned packages: run scripts/setup-python.sh\n{stderr}",
-            python.display()
-        );
-        assert!(
-            out.status.success(),
-            "ort_check.py failed on {role}:\n{stdout}\n{stderr}"
+        let stdout = interpreter::run_script(
+            &python,
+            &repo_root(),
+            "ort_check.py",
+            &[
+                path.as_os_str(),
+                obs_path.as_os_str(),
+                act_path.as_os_str(),
+                role.obs_dim().to_string().as_ref(),
+            ],
         );
         print!("{role}: {stdout}");
         let python_actions = read_f32(&act_path);

@@ -8,6 +8,14 @@ use hhma_agents::policy::pb::ModelProto;
 use hhma_agents::policy::{export_onnx, MlpPolicy, Role};
 use prost::Message;
 
+/// The repository root, where tests/python and .venv are.
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("agents/ sits in the repository")
+        .to_path_buf()
+}
+
 /// Hidden widths of the fixture policies: the trainer's default size.
 pub const HIDDEN: [usize; 2] = [64, 64];
 
