@@ -9,6 +9,8 @@
 
 use std::f32::consts::PI;
 use std::fmt;
+use std::ops::RangeInclusive;
+use std::str::FromStr;
 
 use super::PolicyError;
 
@@ -25,6 +27,10 @@ pub const META_OBS_LAYOUT: &str = "hhma.obs_layout";
 /// The contract version this runtime implements; bumped on any change of
 /// names, shapes, layouts or units so old files are refused, not misread.
 pub const CONTRACT_VERSION: &str = "2";
+/// Default-domain (`ai.onnx`) opsets a policy file may import: the ones both
+/// engines are verified to run (agents/tests/policy_opsets.rs). 17 is the
+/// exporter's; 18–21 are what PyTorch's exporters write.
+pub const OPSETS: RangeInclusive<i64> = 17..=21;
 /// What to do with a file of an older contract, quoted by the load error.
 pub const RETRAIN_HINT: &str = "contract 1 policies saw π^M positions in the earth frame; \
 retrain with `hhma train moving` / `hhma train search` or re-export with the new layouts \
@@ -85,6 +91,14 @@ impl Role {
             Role::Moving => "moving",
             Role::Estimating => "estimating",
             Role::Planning => "planning",
+        }
+    }
+
+    /// "a" or "an", whichever reads right before the role's name in a message.
+    pub const fn article(self) -> &'static str {
+        match self {
+            Role::Estimating => "an",
+            Role::Moving | Role::Planning => "a",
         }
     }
 
@@ -212,6 +226,16 @@ impl fmt::Display for Role {
     }
 }
 
+/// Parses a role name, for `--role` options.
+impl FromStr for Role {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Role, String> {
+        Role::from_name(s)
+            .ok_or_else(|| format!("unknown role {s:?}; expected moving, estimating or planning"))
+    }
+}
+
 /// Display form of a role's contract (see [`Role::contract`]).
 #[derive(Debug, Clone, Copy)]
 pub struct Contract(Role);
@@ -221,9 +245,10 @@ impl fmt::Display for Contract {
         let r = self.0;
         write!(
             f,
-            "a {r} policy (contract {CONTRACT_VERSION}) takes input `{INPUT_NAME}` float32 [N, {}] ({}) \
+            "{} {r} policy (contract {CONTRACT_VERSION}) takes input `{INPUT_NAME}` float32 [N, {}] ({}) \
              and returns output `{OUTPUT_NAME}` float32 [N, {}] ({}), with metadata {META_ROLE}={r}, \
              {META_CONTRACT}={CONTRACT_VERSION}, {META_OBS_LAYOUT}; positions in {}",
+            r.article(),
             r.obs_dim(),
             r.obs_layout(),
             r.act_dim(),
