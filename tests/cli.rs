@@ -185,24 +185,41 @@ fn sweep_pairs_each_param_with_its_own_values() {
     assert_usage_error(&out, &["one or two --param", "got 3"]);
 }
 
-#[test]
-fn sweep_writes_csv_and_png() {
-    let d = scratch("sweep");
-    let out = hhma(&[
-        "sweep",
-        "--param",
-        "links.acoustic.loss",
-        "--values",
-        "0,0.5",
+/// `hhma sweep` of `params` (key, comma-separated values) into `d`.
+fn sweep(
+    d: &Path,
+    params: &[(&str, &str)],
+    planner: &str,
+    episodes: &str,
+    max_time: &str,
+) -> Output {
+    let mut args = vec!["sweep"];
+    for (key, values) in params {
+        args.extend(["--param", key, "--values", values]);
+    }
+    args.extend([
         "--planner",
-        "oracle",
+        planner,
         "--episodes",
-        "4",
+        episodes,
         "--max-time",
-        "400",
+        max_time,
         "--out",
         d.to_str().unwrap(),
     ]);
+    hhma(&args)
+}
+
+#[test]
+fn sweep_writes_csv_and_png() {
+    let d = scratch("sweep");
+    let out = sweep(
+        &d,
+        &[("links.acoustic.loss", "0,0.5")],
+        "oracle",
+        "4",
+        "400",
+    );
     assert_ok(&out);
     let csv = std::fs::read_to_string(d.join("sweep.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3, "{csv}");
@@ -229,21 +246,13 @@ fn assert_png(file: &Path) {
 #[test]
 fn sweep_over_a_string_key_plots_its_values_as_categories() {
     let d = scratch("sweep-motion");
-    let out = hhma(&[
-        "sweep",
-        "--param",
-        "mission.motion",
-        "--values",
-        "ideal,kinematic",
-        "--planner",
+    let out = sweep(
+        &d,
+        &[("mission.motion", "ideal,kinematic")],
         "oracle",
-        "--episodes",
         "2",
-        "--max-time",
         "200",
-        "--out",
-        d.to_str().unwrap(),
-    ]);
+    );
     assert_ok(&out);
     let csv = std::fs::read_to_string(d.join("sweep.csv")).unwrap();
     let keys: Vec<&str> = csv
@@ -259,25 +268,16 @@ fn sweep_over_a_string_key_plots_its_values_as_categories() {
 #[test]
 fn two_key_sweep_writes_every_cell_and_a_heatmap_per_planner() {
     let d = scratch("sweep-2d");
-    let out = hhma(&[
-        "sweep",
-        "--param",
-        "links.acoustic.loss",
-        "--values",
-        "0,0.5",
-        "--param",
-        "mission.motion",
-        "--values",
-        "ideal,kinematic",
-        "--planner",
+    let out = sweep(
+        &d,
+        &[
+            ("links.acoustic.loss", "0,0.5"),
+            ("mission.motion", "ideal,kinematic"),
+        ],
         "oracle,parallel",
-        "--episodes",
         "2",
-        "--max-time",
         "200",
-        "--out",
-        d.to_str().unwrap(),
-    ]);
+    );
     assert_ok(&out);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(

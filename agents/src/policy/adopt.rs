@@ -104,14 +104,7 @@ pub fn adopt(
         .as_mut()
         .expect("read() only returns models with a graph");
 
-    let initializers: HashSet<&str> = graph.initializer.iter().map(|t| t.name.as_str()).collect();
-    let inputs: Vec<TensorSig> = graph
-        .input
-        .iter()
-        .filter(|v| !initializers.contains(v.name.as_str()))
-        .map(TensorSig::from_proto)
-        .collect();
-    let outputs: Vec<TensorSig> = graph.output.iter().map(TensorSig::from_proto).collect();
+    let (inputs, outputs) = model::signature(graph);
     let obs = single(&inputs, "input", "the observation").map_err(refuse)?;
     let action = single(&outputs, "output", "the action").map_err(refuse)?;
     check_tensor(

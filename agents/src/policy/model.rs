@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use onnx_proto::{
     tensor_proto::DataType, tensor_shape_proto::dimension::Value as DimValue, type_proto,
-    ModelProto, ValueInfoProto,
+    GraphProto, ModelProto, ValueInfoProto,
 };
 use prost::Message;
 
@@ -156,14 +156,7 @@ pub(crate) fn validate(
         .graph
         .as_ref()
         .expect("read() only returns models with a graph");
-    let initializers: HashSet<&str> = graph.initializer.iter().map(|t| t.name.as_str()).collect();
-    let inputs: Vec<TensorSig> = graph
-        .input
-        .iter()
-        .filter(|v| !initializers.contains(v.name.as_str()))
-        .map(TensorSig::from_proto)
-        .collect();
-    let outputs: Vec<TensorSig> = graph.output.iter().map(TensorSig::from_proto).collect();
+    let (inputs, outputs) = signature(graph);
     let obs = single(&inputs, INPUT_NAME, "input").map_err(|reason| PolicyError::Signature {
         path: path_buf(),
         role,
@@ -266,6 +259,20 @@ fn single<'a>(sigs: &'a [TensorSig], name: &str, kind: &str) -> Result<&'a Tenso
                 .join(", ")
         )),
     }
+}
+
+/// A graph's fed inputs (initializers listed as inputs, as older exporters
+/// write them, are weights, not inputs) and its outputs.
+pub(crate) fn signature(graph: &GraphProto) -> (Vec<TensorSig>, Vec<TensorSig>) {
+    let initializers: HashSet<&str> = graph.initializer.iter().map(|t| t.name.as_str()).collect();
+    let inputs = graph
+        .input
+        .iter()
+        .filter(|v| !initializers.contains(v.name.as_str()))
+        .map(TensorSig::from_proto)
+        .collect();
+    let outputs = graph.output.iter().map(TensorSig::from_proto).collect();
+    (inputs, outputs)
 }
 
 impl TensorSig {
