@@ -98,8 +98,8 @@ class MovingEnv(gym.Env):
 
     def step(self, action):
         a = _actions(action, (_C.action_low.size,))[None, :]
-        obs, reward, term, trunc, reached, refused, finals = self._core.step(a)
-        self._fallbacks += int(refused[0])
+        obs, reward, term, trunc, reached, _, n_refused, finals = self._core.step(a)
+        self._fallbacks += n_refused
         info = {"is_success": bool(reached[0]), "fallbacks": self._fallbacks}
         self._next_started = bool(finals)
         out = finals[0][1] if finals else obs[0]
@@ -133,15 +133,14 @@ class MovingVecEnv(VectorEnv):
 
     def step(self, actions):
         a = _actions(actions, (self.num_envs, _C.action_low.size))
-        obs, reward, term, trunc, reached, refused, ended = self._core.step(a)
+        obs, reward, term, trunc, reached, refused, n_refused, ended = self._core.step(a)
         infos = {
             "is_success": reached,
             "_is_success": self._everyone,
             "fallback": refused,
             "_fallback": self._everyone,
         }
-        if refused.any():
-            self.fallbacks += int(refused.sum())
+        self.fallbacks += n_refused
         if ended:
             finals = np.full(self.num_envs, None, dtype=object)
             for i, last in ended:

@@ -31,6 +31,7 @@ type StepOut<'py> = (
     Bound<'py, PyArray1<bool>>,
     Bound<'py, PyArray1<bool>>,
     Bound<'py, PyArray1<bool>>,
+    usize,
     Vec<(usize, Bound<'py, PyArray1<f32>>)>,
 );
 
@@ -87,8 +88,9 @@ impl MovingVec {
     /// One step of every environment with `actions` (float32, shape
     /// (num_envs, 5), physical units). Returns observations, rewards,
     /// terminated, truncated, reached, which actions the contract refused
-    /// (the brake replaced them), and (index, final observation) of each
-    /// environment that just finished and started its next episode.
+    /// (the brake replaced them) and how many, and (index, final observation)
+    /// of each environment that just finished and started its next episode.
+    /// (Counts come back as numbers so Python need not scan the arrays.)
     fn step<'py>(
         &mut self,
         py: Python<'py>,
@@ -117,6 +119,7 @@ impl MovingVec {
             Vec::with_capacity(n),
         );
         let mut finals = Vec::new();
+        let mut n_refused = 0;
         for (i, (env, a)) in self.envs.iter_mut().zip(actions.chunks(ACT)).enumerate() {
             let (t, fell_back) = env.step_checked(a);
             if t.terminal || t.truncated {
@@ -130,6 +133,7 @@ impl MovingVec {
             trunc.push(t.truncated);
             reached.push(t.success);
             refused.push(fell_back);
+            n_refused += usize::from(fell_back);
         }
         Ok((
             self.observations(py)?,
@@ -138,6 +142,7 @@ impl MovingVec {
             PyArray1::from_vec(py, trunc),
             PyArray1::from_vec(py, reached),
             PyArray1::from_vec(py, refused),
+            n_refused,
             finals,
         ))
     }
