@@ -105,12 +105,7 @@ impl EpisodeArgs {
 
 /// A link preset by name (a file in configs/links/) or path (ending `.toml`).
 pub fn link_preset(name: &str) -> Result<LinkConfig> {
-    let file = if name.ends_with(".toml") {
-        PathBuf::from(name)
-    } else {
-        Path::new("configs/links").join(format!("{name}.toml"))
-    };
-    LinkConfig::from_toml_file(&file).map_err(usage)
+    LinkConfig::preset(name).map_err(usage)
 }
 
 /// The name `--motion` takes for the scenario's UUV motion.

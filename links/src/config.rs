@@ -394,6 +394,16 @@ impl LinkConfig {
         Ok(cfg)
     }
 
+    /// A preset by name (`configs/links/NAME.toml`, relative to the working
+    /// directory, as every command resolves it) or by path (ending `.toml`).
+    pub fn preset(name: &str) -> Result<Self, LinkConfigError> {
+        if name.ends_with(".toml") {
+            Self::from_toml_file(name)
+        } else {
+            Self::from_toml_file(Path::new("configs/links").join(format!("{name}.toml")))
+        }
+    }
+
     /// Loads and validates a preset file; errors name the file.
     pub fn from_toml_file(path: impl AsRef<Path>) -> Result<Self, LinkConfigError> {
         let path = path.as_ref();

@@ -12,7 +12,7 @@ from hhma import _hhma
 
 
 class Contract(NamedTuple):
-    """What the moving policy file must take and give, from the Rust contract."""
+    """What a policy file must take and give, from the Rust contract."""
 
     obs_dim: int
     action_low: np.ndarray
@@ -21,9 +21,10 @@ class Contract(NamedTuple):
     action_fields: tuple[str, ...]
 
 
-def contract() -> Contract:
-    """The moving contract: widths, bounds (physical units) and field names."""
-    obs_dim, low, high, obs_layout, act_layout = _hhma.moving_contract()
+def contract(role: str = "moving") -> Contract:
+    """The contract of ``role`` (moving, estimating or planning): widths,
+    action bounds (physical units) and field names."""
+    obs_dim, low, high, obs_layout, act_layout = _hhma.contract(role)
     return Contract(
         obs_dim,
         np.asarray(low, dtype=np.float32),
@@ -38,7 +39,7 @@ _OBS_SPACE = gym.spaces.Box(-np.inf, np.inf, shape=(_C.obs_dim,), dtype=np.float
 _ACT_SPACE = gym.spaces.Box(_C.action_low, _C.action_high, dtype=np.float32)
 
 
-def _actions(value: Any, shape: tuple[int, ...]) -> np.ndarray:
+def action_array(value: Any, shape: tuple[int, ...], c: Contract = _C) -> np.ndarray:
     """``value`` as a C-contiguous float32 array of ``shape``, or a ValueError
     naming the expected shape (NaN and out-of-bounds values pass: the Rust
     guard replaces them by the brake and counts them)."""
@@ -52,7 +53,7 @@ def _actions(value: Any, shape: tuple[int, ...]) -> np.ndarray:
     a = np.asarray(value)
     if a.shape != shape:
         raise ValueError(
-            f"action must have shape {shape} (fields {', '.join(_C.action_fields)}), got {a.shape}"
+            f"action must have shape {shape} (fields {', '.join(c.action_fields)}), got {a.shape}"
         )
     if not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
         raise ValueError(f"action must be a float array of shape {shape}, got dtype {a.dtype}")
@@ -97,7 +98,7 @@ class MovingEnv(gym.Env):
         return obs[0], {}
 
     def step(self, action):
-        a = _actions(action, (_C.action_low.size,))[None, :]
+        a = action_array(action, (_C.action_low.size,))[None, :]
         obs, reward, term, trunc, reached, _, n_refused, finals = self._core.step(a)
         self._fallbacks += n_refused
         info = {"is_success": bool(reached[0]), "fallbacks": self._fallbacks}
@@ -132,7 +133,7 @@ class MovingVecEnv(VectorEnv):
         return self._core.reset(seed), {}
 
     def step(self, actions):
-        a = _actions(actions, (self.num_envs, _C.action_low.size))
+        a = action_array(actions, (self.num_envs, _C.action_low.size))
         obs, reward, term, trunc, reached, refused, n_refused, ended = self._core.step(a)
         infos = {
             "is_success": reached,

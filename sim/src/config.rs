@@ -439,20 +439,25 @@ impl Scenario {
         (self.region.target_min.into(), self.region.target_max.into())
     }
 
-    /// Formation `f`'s prior on the target, [x, y, z, r] in the earth frame:
-    /// the centre and half-diagonal of the part of the target region inside
-    /// its UUV box (the whole region when they do not meet). It is the USV's
-    /// first estimate O^E(0), r^E(0), and what the homing rules relax to, so
-    /// each formation starts from where *its* UUVs can find the target.
-    pub fn prior(&self, f: usize) -> [f64; 4] {
+    /// The part of the target region inside formation `f`'s UUV box (the
+    /// whole region when they do not meet): where *its* UUVs can find the
+    /// target, so its prior and its search-coverage reward cover that.
+    pub fn target_box_of(&self, f: usize) -> (crate::geom::Vec3, crate::geom::Vec3) {
         let (tlo, thi) = self.target_box();
         let (blo, bhi) = self.uuv_box(f);
         let (lo, hi) = (tlo.sup(&blo), thi.inf(&bhi));
-        let (lo, hi) = if (0..3).all(|k| lo[k] <= hi[k]) {
+        if (0..3).all(|k| lo[k] <= hi[k]) {
             (lo, hi)
         } else {
             (tlo, thi)
-        };
+        }
+    }
+
+    /// Formation `f`'s prior on the target, [x, y, z, r] in the earth frame:
+    /// the centre and half-diagonal of [`Scenario::target_box_of`]. It is the
+    /// USV's first estimate O^E(0), r^E(0), and what the homing rules relax to.
+    pub fn prior(&self, f: usize) -> [f64; 4] {
+        let (lo, hi) = self.target_box_of(f);
         let c = (lo + hi) / 2.0;
         [c.x, c.y, c.z, (hi - lo).norm() / 2.0]
     }

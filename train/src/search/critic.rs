@@ -31,50 +31,78 @@ pub(crate) mod layout {
 /// Width of the centralised critics' input.
 pub const CRITIC_DIM: usize = layout::TARGET.end;
 
-/// One critic input row.
+/// One critic input row, and the origin of the formation whose frame it is in.
 #[derive(Clone, Debug, PartialEq)]
-pub(crate) struct CriticState(Vec<f32>);
+pub(crate) struct CriticState {
+    x: Vec<f32>,
+    origin: [f64; 2],
+}
 
 impl CriticState {
-    /// The state of `world` with `estimate` (O^E, r^E) in its slot.
-    pub fn of(world: &World, estimate: [f64; 4]) -> Self {
+    /// Formation `f`'s state in `world` with `estimate` (O^E, r^E, earth
+    /// frame) in its slot. Positions are in the formation's frame (x and y
+    /// relative to its origin), as the policies see them, so one critic
+    /// layout serves every formation of a scenario.
+    pub fn of(world: &World, f: usize, estimate: [f64; 4]) -> Self {
         let snap = world.snapshot();
-        let sonar = &world.scenario().sonar;
+        let sc = world.scenario();
+        let sonar = &sc.sonar;
+        let [ox, oy] = sc.formations[f].origin;
+        let local = |p: [f64; 3]| [(p[0] - ox) as f32, (p[1] - oy) as f32, p[2] as f32];
+        let uuvs = &snap.uuvs[f * UUVS_PER_FORMATION..(f + 1) * UUVS_PER_FORMATION];
         let target = Vec3::from(snap.target);
         let mut x = Vec::with_capacity(CRITIC_DIM);
-        for u in &snap.uuvs {
-            x.extend(u.pose.iter().map(|&v| v as f32));
+        for u in uuvs {
+            x.extend(local([u.pose[0], u.pose[1], u.pose[2]]));
+            x.extend(u.pose[3..].iter().map(|&v| v as f32));
         }
-        for u in &snap.uuvs {
+        for u in uuvs {
             x.extend(u.vel.iter().map(|&v| v as f32));
         }
-        for u in &snap.uuvs {
+        for u in uuvs {
             if in_sector(sonar, &polar(sonar, u, &target)) {
                 x.push(1.0);
-                x.extend(snap.target.map(|v| v as f32));
+                x.extend(local(snap.target));
             } else {
                 x.extend([0.0; 4]);
             }
         }
         debug_assert_eq!(x.len(), layout::ESTIMATE.start);
-        x.extend(estimate.map(|v| v as f32));
-        x.extend(snap.target.map(|v| v as f32));
+        x.extend(local([estimate[0], estimate[1], estimate[2]]));
+        x.push(estimate[3] as f32);
+        x.extend(local(snap.target));
         debug_assert_eq!(x.len(), CRITIC_DIM);
-        CriticState(x)
+        CriticState {
+            x,
+            origin: [ox, oy],
+        }
     }
 
-    /// The same state with another estimate.
+    /// The same state with another estimate (earth frame).
     pub fn with_estimate(&self, estimate: [f64; 4]) -> Self {
-        let mut x = self.0.clone();
-        for (slot, v) in x[layout::ESTIMATE].iter_mut().zip(estimate) {
-            *slot = v as f32;
+        let [ox, oy] = self.origin;
+        self.with_local_estimate([
+            (estimate[0] - ox) as f32,
+            (estimate[1] - oy) as f32,
+            estimate[2] as f32,
+            estimate[3] as f32,
+        ])
+    }
+
+    /// The same state with an estimate already in the formation's frame (as
+    /// the planning observation ends with it).
+    pub fn with_local_estimate(&self, local: [f32; 4]) -> Self {
+        let mut x = self.x.clone();
+        x[layout::ESTIMATE].copy_from_slice(&local);
+        CriticState {
+            x,
+            origin: self.origin,
         }
-        CriticState(x)
     }
 
     /// The row's floats.
     pub fn as_slice(&self) -> &[f32] {
-        &self.0
+        &self.x
     }
 }
 
@@ -96,7 +124,11 @@ mod tests {
             assert_eq!(pair[0].end, pair[1].start);
         }
         assert_eq!(CRITIC_DIM, 49);
-        let x = CriticState(vec![7.0; CRITIC_DIM]).with_estimate([1.0, 2.0, 3.0, 4.0]);
+        let row = CriticState {
+            x: vec![7.0; CRITIC_DIM],
+            origin: [200.0, 0.0],
+        };
+        let x = row.with_estimate([201.0, 2.0, 3.0, 4.0]);
         for (k, v) in x.as_slice().iter().enumerate() {
             let want = if layout::ESTIMATE.contains(&k) {
                 (k - layout::ESTIMATE.start + 1) as f32

@@ -3,7 +3,7 @@
 //! the rollout it collects for both learners.
 
 use super::critic::CriticState;
-use super::rewards::{cover, rewards, target_in_view, COVERAGE_CELLS};
+use super::rewards::Scorer;
 use super::SearchTrainConfig;
 use crate::ppo::{Draw, Spread};
 use crate::TrainError;
@@ -14,7 +14,6 @@ use hhma_agents::planner::RlPlanner;
 use hhma_agents::policy::{MlpPolicy, Policy, Role};
 use hhma_links::rng::stream;
 use hhma_sim::config::Scenario;
-use hhma_sim::geom::Vec3;
 use hhma_sim::world::{Starts, UUVS_PER_FORMATION};
 use rand::RngCore;
 use rand_chacha::ChaCha8Rng;
@@ -163,8 +162,6 @@ pub(crate) struct Shared<'a> {
     pub cfg: &'a SearchTrainConfig,
     pub net_e: &'a Arc<RwLock<SamplerNet>>,
     pub net_p: &'a Arc<RwLock<SamplerNet>>,
-    /// The coverage grid's cell centres.
-    pub cells: Vec<Vec3>,
 }
 
 /// One training environment: a mission with sampling actors in its `rl`
@@ -178,10 +175,7 @@ pub(crate) struct SearchEnv {
     slot_e: RecordSlot,
     slot_p: RecordSlot,
     ret: (f64, f64),
-    /// A UUV has had the target in its sonar sector this episode.
-    seen: bool,
-    /// Target-region cells swept by a sonar this episode.
-    covered: Vec<bool>,
+    scorer: Scorer,
 }
 
 impl SearchEnv {
@@ -196,8 +190,7 @@ impl SearchEnv {
             slot_e,
             slot_p,
             ret: (0.0, 0.0),
-            seen: false,
-            covered: vec![false; COVERAGE_CELLS.pow(3)],
+            scorer: Scorer::new(sh.sc, 0),
         }
     }
 
@@ -251,7 +244,7 @@ impl SearchEnv {
     pub fn collect(&mut self, len: usize, sh: &Shared) -> Result<EnvRollout, TrainError> {
         let mut r = EnvRollout::default();
         while r.done.len() < len {
-            let before = CriticState::of(self.mission.world(), self.mission.usv(0).estimate());
+            let before = CriticState::of(self.mission.world(), 0, self.mission.usv(0).estimate());
             if !self.mission.step() {
                 self.end_episode(&mut r, before, sh);
                 continue;
@@ -259,18 +252,10 @@ impl SearchEnv {
             let rec_e = self.slot_e.take(Role::Estimating)?;
             let rec_p = self.slot_p.take(Role::Planning)?;
             let estimate = self.mission.usv(0).estimate();
-            // One snapshot of the state after the step serves every reward term.
             let snap = self.mission.world().snapshot();
-            let sonar = &sh.sc.sonar;
-            let (r_e, mut r_p) = rewards(&sh.cfg.rewards, &snap, estimate);
-            if !self.seen && target_in_view(sonar, &snap) {
-                self.seen = true;
-                r_p += sh.cfg.rewards.first_detection_bonus;
-            }
-            if sh.cfg.rewards.coverage_bonus > 0.0 {
-                let new = cover(sonar, &snap, &sh.cells, &mut self.covered);
-                r_p += sh.cfg.rewards.coverage_bonus * new as f64 / sh.cells.len() as f64;
-            }
+            let (r_e, r_p) = self
+                .scorer
+                .tick(&sh.cfg.rewards, &sh.sc.sonar, &snap, estimate);
             r.e.push(rec_e, &before, r_e);
             r.p.push(rec_p, &before.with_estimate(estimate), r_p);
             r.done.push(false);
@@ -279,7 +264,7 @@ impl SearchEnv {
         }
         // π^P's bootstrap state keeps O^E(t) too: O^E(t+1) is not known
         // before π^E acts at t+1.
-        let last = CriticState::of(self.mission.world(), self.mission.usv(0).estimate());
+        let last = CriticState::of(self.mission.world(), 0, self.mission.usv(0).estimate());
         r.e.last = last.as_slice().to_vec();
         r.p.last = last.as_slice().to_vec();
         Ok(r)
@@ -310,8 +295,7 @@ impl SearchEnv {
             time: found.map_or(self.mission.world().time(), |f| f.time),
         });
         self.ret = (0.0, 0.0);
-        self.seen = false;
-        self.covered.iter_mut().for_each(|c| *c = false);
+        self.scorer.reset();
         self.episode += 1;
         self.mission = Self::mission(
             self.index,

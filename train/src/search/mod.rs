@@ -50,18 +50,21 @@
 //!   `episode_time` (truncated: bootstrapped); `found_bonus` is added to both
 //!   policies' reward of the step that led to success.
 //!
-//! Modules: `env` (a training mission and the rollout it collects), `rewards`
+//! Modules: `env` (a training mission and the rollout it collects), `game`
+//! (the same task one decision at a time, for outside learners), `rewards`
 //! (Eq. 13, Eq. 15 and the bonuses), `critic` (the critic state's layout),
 //! `run` (both learners through [`crate::ppo`]'s one learner, checkpoint,
 //! export, evaluation, card). This module holds the run's settings.
 
 mod critic;
 mod env;
+mod game;
 mod rewards;
 mod run;
 
 pub use crate::moving::Preset;
 pub use critic::CRITIC_DIM;
+pub use game::{Answered, SearchGame, Turn};
 pub use run::{
     evaluate, progress_bar, train, SearchEval, SearchIterStats, SearchReport, ESTIMATING_FILE,
     PLANNING_FILE,

@@ -4,7 +4,6 @@
 
 use super::critic::CRITIC_DIM;
 use super::env::{EnvRollout, EpisodeEnd, SamplerNet, SearchEnv, Shared, SharedPolicy};
-use super::rewards::coverage_cells;
 use super::SearchTrainConfig;
 use crate::net::AdamState;
 use crate::norm::RunningNorm;
@@ -255,7 +254,6 @@ pub fn train(
         cfg,
         net_e: &net_e,
         net_p: &net_p,
-        cells: coverage_cells(&sc),
     };
     let mut envs: Vec<SearchEnv> = (0..cfg.ppo.n_envs as u64)
         .map(|e| {

@@ -1,11 +1,17 @@
-//! The Python package against gymnasium and against the trainer: the
+//! The Python package against its ecosystems and against the Rust code: the
 //! extension module this test build compiled (`lib_hhma.so`, beside this test
-//! binary) is loaded with `python/hhma/` into the project's `.venv`, whose
-//! gymnasium checks it with its own conformance checker (`check_env`), and
-//! the observations it produces are compared bit for bit with the ones the
-//! trainer's rollout environments produce for the same seed and actions.
+//! binary) is loaded with `python/hhma/` into the project's `.venv`.
+//! - Moving: gymnasium's own conformance checker (`check_env`), and the
+//!   observations compared bit for bit with the ones the trainer's rollout
+//!   environments produce for the same seed and actions.
+//! - Search: PettingZoo's own `api_test` and `parallel_api_test`, and the
+//!   episode the shipped policies play through it (on Python's onnxruntime)
+//!   compared digest for digest with `run_episode`'s.
 
-use hhma_agents::policy::Role;
+use hhma_agents::mission::{run_episode, EpisodeSpec};
+use hhma_agents::planner::PlannerKind;
+use hhma_agents::policy::{PolicyFiles, Role};
+use hhma_sim::config::Scenario;
 use hhma_train::moving::{MovingTrainConfig, Preset};
 use hhma_train::ppo::Env;
 use std::path::{Path, PathBuf};
@@ -20,9 +26,10 @@ fn repo() -> PathBuf {
 }
 
 /// `python/hhma/` plus the freshly built extension module as `hhma/_hhma.abi3.so`
-/// in a scratch directory: what `pip install ./python` would put on the path.
-fn package() -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("hhma-py-{}", std::process::id()));
+/// in a scratch directory (one per test): what `pip install ./python` would
+/// put on the path.
+fn package(test: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("hhma-py-{}-{test}", std::process::id()));
     let pkg = dir.join("hhma");
     std::fs::create_dir_all(&pkg).unwrap();
     for entry in std::fs::read_dir(repo().join("python/hhma")).unwrap() {
@@ -82,30 +89,22 @@ fn trainer_observations() -> Vec<Vec<f32>> {
     rows
 }
 
-#[test]
-fn the_python_envs_pass_gymnasium_and_match_the_trainer() {
+/// Runs `python/tests/SCRIPT` from the repository root on `reference` with
+/// the package of [`package`] on the path; it must print "all checks passed".
+fn check(script: &str, reference: serde_json::Value) {
     let python = repo().join(".venv/bin/python");
     assert!(
         python.is_file(),
         "{} missing: run scripts/setup-python.sh",
         python.display()
     );
-    let dir = package();
-    let actions: Vec<Vec<f32>> = (0..STEPS)
-        .flat_map(|t| (0..ENVS).map(move |e| action(e, t).to_vec()))
-        .collect();
-    let reference = serde_json::json!({
-        "seed": SEED,
-        "envs": ENVS,
-        "steps": STEPS,
-        "actions": actions,
-        "observations": trainer_observations(),
-    });
+    let dir = package(script);
     let file = dir.join("reference.json");
     std::fs::write(&file, reference.to_string()).unwrap();
     let out = Command::new(&python)
-        .arg(repo().join("python/tests/check_envs.py"))
+        .arg(repo().join("python/tests").join(script))
         .arg(&file)
+        .current_dir(repo())
         .env("PYTHONPATH", &dir)
         .output()
         .unwrap();
@@ -117,4 +116,61 @@ fn the_python_envs_pass_gymnasium_and_match_the_trainer() {
     assert!(out.status.success(), "{text}");
     assert!(text.contains("all checks passed"), "{text}");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn the_moving_envs_pass_gymnasium_and_match_the_trainer() {
+    let actions: Vec<Vec<f32>> = (0..STEPS)
+        .flat_map(|t| (0..ENVS).map(move |e| action(e, t).to_vec()))
+        .collect();
+    check(
+        "check_moving.py",
+        serde_json::json!({
+            "seed": SEED,
+            "envs": ENVS,
+            "steps": STEPS,
+            "actions": actions,
+            "observations": trainer_observations(),
+        }),
+    );
+}
+
+#[test]
+fn the_search_env_passes_pettingzoo_and_plays_run_episodes_episode() {
+    const MAX_TIME: f64 = 300.0;
+    let case = |config: &str, seeds: std::ops::Range<u64>| {
+        let mut sc = Scenario::from_file(&repo().join(config)).unwrap();
+        sc.mission.max_time = MAX_TIME;
+        let digests: Vec<String> = seeds
+            .clone()
+            .map(|seed| {
+                run_episode(&EpisodeSpec {
+                    scenario: &sc,
+                    planner: PlannerKind::Rl,
+                    policies: &PolicyFiles::in_dir(repo().join("models")),
+                    seed,
+                    record: false,
+                })
+                .unwrap()
+                .digest
+            })
+            .collect();
+        serde_json::json!({
+            "config": config,
+            "formations": sc.formations.len(),
+            "seeds": seeds.collect::<Vec<_>>(),
+            "digests": digests,
+        })
+    };
+    let missing = Scenario::from_file(Path::new("configs/nope.toml"))
+        .unwrap_err()
+        .to_string();
+    check(
+        "check_search.py",
+        serde_json::json!({
+            "max_time": MAX_TIME,
+            "cases": [case("configs/paper.toml", 1..4), case("configs/two-formations.toml", 1..2)],
+            "missing_config_error": missing,
+        }),
+    );
 }

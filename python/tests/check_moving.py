@@ -1,4 +1,4 @@
-"""Checks the hhma Python package (run by python/tests/gymnasium.rs).
+"""Checks the hhma Python package (run by python/tests/envs.rs).
 
 argv[1]: a JSON file with the trainer's observations for a seed and a fixed
 action sequence; the vector env must reproduce them exactly.
