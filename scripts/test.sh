@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Runs the whole test suite on a fresh machine: installs what the tests need
 # (the project-local Python environment with onnxruntime/onnx), then checks
-# formatting, lints and runs every test.
+# formatting, lints and runs every test, and installs and checks the Python
+# package.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/hhma-target}"
@@ -13,3 +14,7 @@ cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
 cargo clippy --workspace --all-targets --locked --features hhma-agents/tract -- -D warnings
 cargo test --workspace --locked --features hhma-agents/tract
+# The Python package as README.md installs it (maturin, this target dir), then
+# checked from the install rather than from the source tree.
+.venv/bin/pip install --quiet --force-reinstall --no-deps ./python
+.venv/bin/python python/tests/installed.py
