@@ -9,10 +9,9 @@
 mod policy_support;
 
 use std::path::Path;
-use std::process::Command;
 
 use hhma_agents::policy::{Backend, Policy, Role};
-use policy_support::{exported, max_rel_diff, read_f32, write_f32};
+use policy_support::{exported, max_rel_diff, read_f32, run_worker, write_f32};
 
 const ROWS: usize = 1000;
 const WORKER_BACKEND: &str = "HHMA_POLICY_TEST_BACKEND";
@@ -31,17 +30,12 @@ fn backends_agree_with_each_other_and_the_reference_on_1000_observations() {
         })
         .collect();
     for backend in [Backend::OnnxRuntime, Backend::Tract] {
-        let out = Command::new(std::env::current_exe().unwrap())
-            .args(["backend_worker", "--exact", "--ignored", "--nocapture"])
-            .env(WORKER_BACKEND, backend.to_string())
-            .env(WORKER_DIR, dir.path())
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{backend} worker failed:\n{}\n{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
+        run_worker(
+            "backend_worker",
+            backend,
+            WORKER_BACKEND,
+            WORKER_DIR,
+            dir.path(),
         );
     }
     for (policy, obs) in &policies {

@@ -9,11 +9,10 @@
 mod policy_support;
 
 use std::path::Path;
-use std::process::Command;
 
 use hhma_agents::policy::contract::OPSETS;
 use hhma_agents::policy::{inspect, Backend, Policy, Role};
-use policy_support::{edit_model, exported, max_rel_diff, read_f32, write_f32};
+use policy_support::{edit_model, exported, max_rel_diff, read_f32, run_worker, write_f32};
 
 const ROWS: usize = 100;
 const WORKER_BACKEND: &str = "HHMA_OPSET_TEST_BACKEND";
@@ -49,17 +48,12 @@ fn every_contract_opset_runs_on_every_built_backend() {
     write_f32(&dir.path().join("obs"), &obs);
     let reference = policy.forward(&obs);
     for &backend in Backend::BUILT {
-        let out = Command::new(std::env::current_exe().unwrap())
-            .args(["opset_worker", "--exact", "--ignored", "--nocapture"])
-            .env(WORKER_BACKEND, backend.to_string())
-            .env(WORKER_DIR, dir.path())
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{backend} worker failed:\n{}\n{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
+        run_worker(
+            "opset_worker",
+            backend,
+            WORKER_BACKEND,
+            WORKER_DIR,
+            dir.path(),
         );
         for opset in OPSETS {
             let actions = read_f32(&dir.path().join(format!("opset{opset}.{backend}.act")));

@@ -3,9 +3,10 @@
 #![allow(dead_code)] // each test binary uses its own subset
 
 use std::path::{Path, PathBuf};
+use std::process::Command;
 
 use hhma_agents::policy::pb::ModelProto;
-use hhma_agents::policy::{export_onnx, MlpPolicy, Role};
+use hhma_agents::policy::{export_onnx, Backend, MlpPolicy, Role};
 use prost::Message;
 
 /// The repository root, where tests/python and .venv are.
@@ -50,6 +51,25 @@ pub fn set_metadata(model: &mut ModelProto, key: &str, value: Option<&str>) {
                 value: value.into(),
             });
     }
+}
+
+/// Runs the ignored test `worker` of this test binary in a child process
+/// with `backend` and `dir` in the environment variables `backend_var` and
+/// `dir_var` (`ort` fixes its backend once per process, so each engine gets
+/// a process); panics with its output if it fails.
+pub fn run_worker(worker: &str, backend: Backend, backend_var: &str, dir_var: &str, dir: &Path) {
+    let out = Command::new(std::env::current_exe().unwrap())
+        .args([worker, "--exact", "--ignored", "--nocapture"])
+        .env(backend_var, backend.to_string())
+        .env(dir_var, dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{backend} worker failed:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 pub fn write_f32(path: &Path, values: &[f32]) {
