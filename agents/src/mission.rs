@@ -378,6 +378,11 @@ impl Mission {
         &self.usvs[f]
     }
 
+    /// Formation `f`'s USV computer, for a trainer to set its first estimate.
+    pub fn usv_mut(&mut self, f: usize) -> &mut UsvComputer {
+        &mut self.usvs[f]
+    }
+
     /// Vehicle `id`'s computer, if the scenario has that vehicle.
     fn computer(&mut self, id: VehicleId) -> Option<&mut dyn VehicleComputer> {
         Some(match id {

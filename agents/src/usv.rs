@@ -69,6 +69,13 @@ impl UsvComputer {
         self.estimate
     }
 
+    /// Replaces the current estimate (earth frame): the random O^E(0),
+    /// r^E(0) the paper's training starts an episode from, in place of the
+    /// scenario's prior.
+    pub fn set_estimate(&mut self, estimate: [f64; 4]) {
+        self.estimate = estimate;
+    }
+
     fn uuv_index(&self, id: VehicleId) -> Option<usize> {
         match id {
             VehicleId::Uuv { f, i }

@@ -15,7 +15,7 @@ use hhma_agents::policy::{MlpPolicy, Policy, Role};
 use hhma_links::rng::stream;
 use hhma_sim::config::Scenario;
 use hhma_sim::world::{Starts, UUVS_PER_FORMATION};
-use rand::RngCore;
+use rand::{Rng, RngCore};
 use rand_chacha::ChaCha8Rng;
 use std::sync::{Arc, Mutex, RwLock};
 
@@ -136,6 +136,23 @@ pub(crate) struct EpisodeEnd {
     pub time: f64,
 }
 
+/// The random O^E(0), r^E(0) of episode `key` when the run asks for one
+/// (earth frame, for the formation at `origin`): uniform over π^E's action
+/// bounds, from its own stream so every other draw stays in place.
+fn initial_estimate(cfg: &SearchTrainConfig, key: u64, origin: [f64; 2]) -> Option<[f64; 4]> {
+    if !cfg.random_initial_estimate {
+        return None;
+    }
+    let mut rng = stream(cfg.seed, "train.search.initial-estimate", key);
+    let (low, high) = (
+        Role::Estimating.action_low(),
+        Role::Estimating.action_high(),
+    );
+    let [x, y, z, r]: [f64; 4] =
+        std::array::from_fn(|k| rng.random_range(f64::from(low[k])..=f64::from(high[k])));
+    Some([x + origin[0], y + origin[1], z, r])
+}
+
 /// One environment's rollout: both sides, the done flags and its episodes.
 #[derive(Default)]
 pub(crate) struct EnvRollout {
@@ -237,7 +254,11 @@ impl SearchEnv {
             controllers,
         };
         let world_seed = stream(cfg.seed, "train.search.episode", key).next_u64();
-        Mission::new(sh.sc, world_seed, crew, false)
+        let mut mission = Mission::new(sh.sc, world_seed, crew, false);
+        if let Some(e) = initial_estimate(cfg, key, [origin[0], origin[1]]) {
+            mission.usv_mut(0).set_estimate(e);
+        }
+        mission
     }
 
     /// Steps until `len` samples are collected.
@@ -311,6 +332,40 @@ impl SearchEnv {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::moving::Preset;
+
+    #[test]
+    fn the_paper_preset_draws_each_episodes_first_estimate_within_the_bounds() {
+        let default = SearchTrainConfig::preset(Preset::Default);
+        assert_eq!(initial_estimate(&default, 7, [0.0, 0.0]), None, "the prior");
+        let paper = SearchTrainConfig::preset(Preset::Paper);
+        let (low, high) = (
+            Role::Estimating.action_low(),
+            Role::Estimating.action_high(),
+        );
+        let draws: Vec<[f64; 4]> = (0..200)
+            .map(|key| initial_estimate(&paper, key, [200.0, 0.0]).unwrap())
+            .collect();
+        for e in &draws {
+            let local = [e[0] - 200.0, e[1], e[2], e[3]];
+            for k in 0..4 {
+                let (lo, hi) = (f64::from(low[k]), f64::from(high[k]));
+                assert!((lo..=hi).contains(&local[k]), "{e:?} field {k}");
+            }
+        }
+        // Spread over the bounds, not one point: each field's draws span
+        // more than half its range.
+        for k in 0..4 {
+            let (min, max) = draws
+                .iter()
+                .fold((f64::MAX, f64::MIN), |(a, b), e| (a.min(e[k]), b.max(e[k])));
+            assert!(max - min > 0.5 * f64::from(high[k] - low[k]), "field {k}");
+        }
+        assert_eq!(
+            initial_estimate(&paper, 3, [0.0; 2]),
+            initial_estimate(&paper, 3, [0.0; 2])
+        );
+    }
 
     #[test]
     fn a_tick_without_exactly_one_record_is_an_error() {

@@ -26,12 +26,18 @@
 //!   R2 = −0.1 if r − d < 0 (target outside the sphere), 1 if 0 ≤ r − d < 5,
 //!   0 if r − d ≥ 5, R3 = 5 if d ≤ 10 and r − d > 0.
 //! - Eq. 15: R^P = 0.9·R1 + 0.1·R2 + R3 with R1 = −min_i d^{U2E}_i, R2 =
-//!   Σ_{i<j} d^{U2U}_{ij}, R3 = 10 if min d^{U2E} < 5. Distances in R1, R2
-//!   are divided by `distance_scale` (the paper gives no unit scale; in
-//!   metres the value loss would swamp the shared gradient clip), and each
-//!   pair distance of R2 is capped at `spread_cap` (uncapped, R2 pays for
-//!   parking the two far UUVs in opposite corners of the cube, which finds
-//!   nothing; the paper preset keeps it uncapped).
+//!   Σ_{i<j} d^{U2U}_{ij}, R3 = 10 if min d^{U2E} < 5. The default preset
+//!   divides the distances in R1, R2 by `distance_scale` = 100 (the paper
+//!   gives no unit scale; in metres the value loss would swamp the shared
+//!   gradient clip) and caps each pair distance of R2 at `spread_cap`
+//!   (uncapped, R2 pays for parking the two far UUVs in opposite corners of
+//!   the cube, which finds nothing). The paper preset keeps metres (scale 1)
+//!   and no cap: Eq. 15 as printed.
+//! - The paper preset starts each training episode from a random O^E(0),
+//!   r^E(0) (`random_initial_estimate`, uniform over π^E's action bounds), as
+//!   the paper initialises it, and trains against its own π^M
+//!   ([`PAPER_MOVING_POLICY`]); the default preset starts from the scenario's
+//!   prior, as evaluation and deployment do.
 //! - Default preset only (measured to train better, see the model card):
 //!   Eq. 15b measures the distance to the true target (`approach_truth`),
 //!   R3^P is off (a per-tick bonus near the goal pays for not finishing),
@@ -73,6 +79,11 @@ pub use run::{
 use crate::ppo::PpoConfig;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
+
+/// The π^M the paper preset trains against: `hhma train moving --preset
+/// paper`'s own (models/README.md has the command), so the paper's recipe
+/// runs end to end under one preset.
+pub const PAPER_MOVING_POLICY: &str = "models/paper/moving.onnx";
 
 /// The reward readings' knobs (see the module docs).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -127,6 +138,11 @@ pub struct SearchTrainConfig {
     /// Adam's learning rate while cloning (constant).
     #[serde(default)]
     pub clone_lr: f64,
+    /// Start each training episode from a random estimate O^E(0), r^E(0)
+    /// (uniform over π^E's action bounds, as the paper initialises it)
+    /// instead of the scenario's prior, which evaluation and deployment use.
+    #[serde(default)]
+    pub random_initial_estimate: bool,
 }
 
 impl crate::config_file::PresetConfig for SearchTrainConfig {
@@ -147,7 +163,7 @@ impl SearchTrainConfig {
         let paper = PpoConfig::table_i();
         let paper_rewards = SearchRewards {
             e2t_max: 200.0,
-            distance_scale: 100.0,
+            distance_scale: 1.0,
             spread_cap: f64::INFINITY,
             planning_terminal: 10.0,
             found_bonus: 0.0,
@@ -156,7 +172,7 @@ impl SearchTrainConfig {
             coverage_bonus: 0.0,
         };
         let (ppo, rewards, episode_time, clone_steps) = match preset {
-            Preset::Paper => (paper, paper_rewards, 640.0, 0),
+            Preset::Paper => (paper, paper_rewards.clone(), 640.0, 0),
             Preset::Default => (
                 PpoConfig {
                     n_envs: 16,
@@ -170,6 +186,7 @@ impl SearchTrainConfig {
                     ..paper
                 },
                 SearchRewards {
+                    distance_scale: 100.0,
                     spread_cap: 120.0,
                     planning_terminal: 0.0,
                     found_bonus: 20.0,
@@ -189,12 +206,16 @@ impl SearchTrainConfig {
             ppo,
             rewards,
             episode_time,
-            moving_policy: PathBuf::from("models/moving.onnx"),
+            moving_policy: PathBuf::from(match preset {
+                Preset::Paper => PAPER_MOVING_POLICY,
+                Preset::Default => "models/moving.onnx",
+            }),
             eval_episodes: 1000,
             eval_seed: 20_240_101,
             checkpoint_every: 10,
             clone_steps,
             clone_lr: 1e-3,
+            random_initial_estimate: preset == Preset::Paper,
         }
     }
 }
