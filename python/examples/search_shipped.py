@@ -4,7 +4,8 @@ on Python's onnxruntime, the way an outside learner's policies would act.
 Each episode's digest is the one `hhma episode --planner rl --seed S
 --max-time T` prints for the same scenario: the environment is the deployed
 mission, decision for decision. Then it times the environment with random
-actions (median of 5 runs): decisions and ticks per second.
+actions (median of 5 runs): decisions and ticks per second of one SearchEnv,
+and of a SearchVecEnv of --envs missions answered per call.
 
     .venv/bin/python python/examples/search_shipped.py --seeds 1 2 3
     .venv/bin/python python/examples/search_shipped.py --config configs/two-formations.toml --links lossy
@@ -44,6 +45,7 @@ def main():
     ap.add_argument("--max-time", type=float, default=300.0)
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--models", default="models")
+    ap.add_argument("--envs", type=int, default=8)
     args = ap.parse_args()
 
     env = hhma.SearchEnv(
@@ -78,8 +80,27 @@ def main():
     med = statistics.median(r for r, _ in rates)
     per_tick = 2 * (len(env.possible_agents) // 2)
     print(
-        f"random actions: {med:.0f} decisions/s = {med / per_tick:.0f} ticks/s "
+        f"SearchEnv, random actions: {med:.0f} decisions/s = {med / per_tick:.0f} ticks/s "
         f"(median of 5 episodes of {args.max_time:.0f} s)"
+    )
+
+    vec = hhma.SearchVecEnv(
+        args.envs, config=args.config, links=args.links, set={"mission.max_time": args.max_time}
+    )
+    vec_rates = []
+    for run in range(5):
+        agent, obs, _ = vec.reset(seed=2000 + run * args.envs)
+        t0, steps = time.perf_counter(), 0
+        while steps < 2000:
+            space = vec.action_space(agent)
+            a = rng.uniform(space.low, space.high, size=(args.envs, space.shape[0]))
+            _, _, agent, obs, _ = vec.step(a.astype(np.float32))
+            steps += 1
+        vec_rates.append(steps * args.envs / (time.perf_counter() - t0))
+    vmed = statistics.median(vec_rates)
+    print(
+        f"SearchVecEnv({args.envs}), random actions: {vmed:.0f} decisions/s = "
+        f"{vmed / per_tick:.0f} ticks/s ({vmed / med:.2f}x one SearchEnv; median of 5 runs of 2000 steps)"
     )
 
 

@@ -50,6 +50,20 @@ def _setting(value: Any) -> str:
     return str(value)
 
 
+def _setup(config, links, set, moving_policy, preset) -> Any:
+    """The scenario, UUV driver and reward preset every episode shares (the
+    native ``Setup``; errors are the CLI's lines), with ONNX Runtime located."""
+    _use_onnxruntime_from_python()
+    settings = [(k, _setting(v)) for k, v in (set or {}).items()]
+    policy = None if moving_policy is None else os.fspath(moving_policy)
+    return _hhma.Setup(os.fspath(config), links, settings, policy, preset)
+
+
+def _agents(formations: int) -> list[str]:
+    """Every agent, in the order a tick asks them."""
+    return [agent_name(role, f) for f in range(formations) for role in ("estimating", "planning")]
+
+
 def agent_name(role: str, formation: int) -> str:
     """The agent deciding for ``role`` in ``formation``: the role's name for
     formation 0, ``role_f`` for formation f >= 1."""
@@ -92,15 +106,9 @@ class SearchEnv(AECEnv):
         seed: int = 0,
     ):
         super().__init__()
-        _use_onnxruntime_from_python()
-        settings = [(k, _setting(v)) for k, v in (set or {}).items()]
-        policy = None if moving_policy is None else os.fspath(moving_policy)
-        self._core = _hhma.SearchCore(os.fspath(config), links, settings, policy, preset, seed)
-        self.possible_agents = [
-            agent_name(role, f)
-            for f in range(self._core.formations)
-            for role in ("estimating", "planning")
-        ]
+        setup = _setup(config, links, set, moving_policy, preset)
+        self._core = _hhma.SearchCore(setup, seed)
+        self.possible_agents = _agents(setup.formations)
         self._roles = {a: a.split("_")[0] for a in self.possible_agents}
         self.state_space = gym.spaces.Box(
             -np.inf, np.inf, shape=(_hhma.CRITIC_DIM,), dtype=np.float32
@@ -169,6 +177,72 @@ class SearchEnv(AECEnv):
 @functools.cache
 def _contract(role: str) -> Contract:
     return contract(role)
+
+
+class SearchVecEnv:
+    """``num_envs`` search missions answered together, for throughput.
+
+    Every tick asks the same decisions in the same order and an episode can
+    only end between ticks, so all missions always wait for the same agent:
+    ``reset`` and ``step`` return that agent's name, its observations (one row
+    per mission) and the critic states; ``step`` takes one action row per
+    mission. Mission i's k-th episode after ``reset(seed=s)`` is episode
+    ``s + i + k * num_envs`` (``SearchEnv(...).reset(seed=...)`` of that seed);
+    a finished mission starts its next episode at once, and its outcome is in
+    the ``ended`` dict of that step. The missions' threads run while the others
+    are answered, so N missions use the cores. Arguments are ``SearchEnv``'s.
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 8,
+        config: str | os.PathLike = "configs/paper.toml",
+        links: str | None = None,
+        set: dict[str, Any] | None = None,
+        moving_policy: str | os.PathLike | None = "models/moving.onnx",
+        preset: str = "default",
+        seed: int = 0,
+    ):
+        setup = _setup(config, links, set, moving_policy, preset)
+        self._core = _hhma.SearchVec(num_envs, setup, seed)
+        self.num_envs = num_envs
+        self.possible_agents = _agents(setup.formations)
+        self._agent = None
+
+    def action_space(self, agent: str) -> gym.spaces.Box:
+        c = _contract(agent.split("_")[0])
+        return gym.spaces.Box(c.action_low, c.action_high, dtype=np.float32)
+
+    @property
+    def seeds(self) -> list[int]:
+        """The episode seed each mission is playing."""
+        return self._core.seeds
+
+    def reset(self, seed: int | None = None):
+        """Starts every mission; returns (agent, observations, states)."""
+        return self._batch(self._core.reset(seed))
+
+    def _batch(self, batch):
+        role, formation, obs, state = batch
+        self._agent = agent_name(role, formation)
+        return self._agent, obs, state
+
+    def step(self, actions):
+        """Answers the waiting agent in every mission with ``actions`` (one
+        row each). Returns (rewards, ended, agent, observations, states):
+        ``rewards`` maps each agent to its reward per mission (all zeros when
+        no tick completed), ``ended`` maps a mission index to the outcome of
+        the episode it just finished."""
+        c = _contract(self._agent.split("_")[0])
+        a = action_array(actions, (self.num_envs, c.action_low.size), c)
+        tick, ended, batch = self._core.step(a)
+        rewards = {agent: np.zeros(self.num_envs) for agent in self.possible_agents}
+        if tick is not None:
+            r = np.asarray(tick, dtype=np.float64)  # missions x formations x 2
+            for f in range(r.shape[1]):
+                rewards[agent_name("estimating", f)] = r[:, f, 0]
+                rewards[agent_name("planning", f)] = r[:, f, 1]
+        return (rewards, dict(ended), *self._batch(batch))
 
 
 def search_parallel_env(**kwargs) -> Any:

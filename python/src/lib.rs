@@ -31,7 +31,9 @@ fn contract(role: &str) -> PyResult<ContractOut> {
 #[pymodule]
 fn _hhma(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<moving::MovingVec>()?;
+    m.add_class::<search::Setup>()?;
     m.add_class::<search::SearchCore>()?;
+    m.add_class::<search::SearchVec>()?;
     m.add_function(wrap_pyfunction!(contract, m)?)?;
     m.add("CRITIC_DIM", hhma_train::search::CRITIC_DIM)?;
     Ok(())

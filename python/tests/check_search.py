@@ -35,8 +35,10 @@ class Shipped:
         }
 
     def __call__(self, agent, obs):
-        s = self.sessions[agent.split("_")[0]]
-        return s.run(None, {"obs": obs[None, :]})[0][0]
+        return self.batch(agent, obs[None, :])[0]
+
+    def batch(self, agent, obs):
+        return self.sessions[agent.split("_")[0]].run(None, {"obs": obs})[0]
 
 
 def play(env, seed, policy):
@@ -75,6 +77,28 @@ def main(path):
             assert end["fallbacks"] == 0, end
             assert all(np.isfinite(v) for v in total.values()), total
             assert n == case["formations"]
+
+    # The vector env: mission i's k-th episode is seed s + i + k*N, and each
+    # is the same episode as above, digest for digest.
+    paper = ref["cases"][0]
+    want = dict(zip(paper["seeds"], paper["digests"]))
+    n, first = 3, paper["seeds"][0]
+    vec = hhma.SearchVecEnv(n, set={"mission.max_time": max_time}, seed=first)
+    agent, obs, state = vec.reset()
+    assert vec.seeds == [first, first + 1, first + 2], vec.seeds
+    done = {}
+    for _ in range(4 * int(max_time) * 2):  # two decisions a tick, at most two episodes each
+        if set(want) <= set(done):
+            break
+        assert obs.shape[0] == n and state.shape == (n, 49), (obs.shape, state.shape)
+        rewards, ended, agent, obs, state = vec.step(policy.batch(agent, obs))
+        assert all(r.shape == (n,) for r in rewards.values())
+        for i, end in ended.items():
+            seed = vec.seeds[i] - n  # mission i has moved on to its next seed
+            done[seed] = end["digest"]
+    for seed, digest in want.items():
+        assert seed in done, f"vector env: seed {seed} never finished ({sorted(done)})"
+        assert done[seed] == digest, f"vector env seed {seed}: {done[seed]} vs {digest}"
 
     # PettingZoo's own conformance checks, as they are.
     with warnings.catch_warnings():

@@ -169,7 +169,7 @@ fn the_search_env_passes_pettingzoo_and_plays_run_episodes_episode() {
         "check_search.py",
         serde_json::json!({
             "max_time": MAX_TIME,
-            "cases": [case("configs/paper.toml", 1..4), case("configs/two-formations.toml", 1..2)],
+            "cases": [case("configs/paper.toml", 1..7), case("configs/two-formations.toml", 1..2)],
             "missing_config_error": missing,
         }),
     );

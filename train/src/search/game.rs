@@ -200,7 +200,7 @@ impl SearchGame {
             link,
             thread: Some(thread),
         };
-        let first = game.next()?;
+        let first = game.receive()?;
         debug_assert!(first.rewards.is_none());
         Ok(game)
     }
@@ -218,20 +218,34 @@ impl SearchGame {
     /// No decision is waiting (the episode is over), or the mission thread
     /// failed.
     pub fn answer(&mut self, action: Vec<f32>) -> Result<Answered, TrainError> {
+        self.send(action)?;
+        self.receive()
+    }
+
+    /// The first half of [`SearchGame::answer`]: hands `action` to the
+    /// mission thread, which runs on while the caller answers other games;
+    /// [`SearchGame::receive`] then waits for what it led to.
+    ///
+    /// # Errors
+    /// As [`SearchGame::answer`].
+    pub fn send(&mut self, action: Vec<f32>) -> Result<(), TrainError> {
         if self.turn.take().is_none() {
             return Err(TrainError::Rollout(
                 "the episode is over: reset it before acting".into(),
             ));
         }
-        let sent = self.answers.as_ref().map(|tx| tx.send(action));
-        if !matches!(sent, Some(Ok(()))) {
-            return Err(self.failed());
+        match self.answers.as_ref().map(|tx| tx.send(action)) {
+            Some(Ok(())) => Ok(()),
+            _ => Err(self.failed()),
         }
-        self.next()
     }
 
-    /// Reads events up to the next turn or the end.
-    fn next(&mut self) -> Result<Answered, TrainError> {
+    /// The second half of [`SearchGame::answer`]: reads the mission
+    /// thread's events up to the next decision or the end.
+    ///
+    /// # Errors
+    /// The mission thread failed.
+    pub fn receive(&mut self) -> Result<Answered, TrainError> {
         let mut out = Answered::default();
         loop {
             match self.events.recv() {
