@@ -81,6 +81,7 @@ function parseArgs(argv) {
 }
 
 async function mcapSummary(file) {
+  if (!fs.existsSync(file)) throw new Error(`${file}: no such file`);
   const fh = await fsp.open(file, "r");
   try {
     const { size } = await fh.stat();
@@ -92,7 +93,17 @@ async function mcapSummary(file) {
         return new Uint8Array(buf.buffer, buf.byteOffset, buf.byteLength);
       },
     };
-    const reader = await McapIndexedReader.Initialize({ readable });
+    let reader;
+    try {
+      reader = await McapIndexedReader.Initialize({ readable });
+    } catch (e) {
+      // The viewer's remote-file source needs the summary and index too.
+      throw new Error(
+        `${file} has no readable MCAP summary/index (${e.message}). ` +
+          "A recording that was not closed cleanly ends without one; write it to the end " +
+          "(close the MCAP writer) or re-index it first (e.g. 'mcap recover' of the mcap CLI).",
+      );
+    }
     let start = reader.statistics?.messageStartTime;
     let end = reader.statistics?.messageEndTime;
     if (start === undefined) {
@@ -319,8 +330,15 @@ async function main() {
     });
     await fsp.mkdir(path.dirname(opts.out), { recursive: true });
     await page.screenshot({ path: opts.out });
-    // The playback bar's clock is the last time of day on the page (the sidebar shows start and end first).
-    const shownTime = await page.evaluate(() => document.body.innerText.match(/\d{1,2}:\d{2}:\d{2}\.\d{3} [AP]M \w+/g)?.at(-1));
+    // The playback bar's clock is a text field (the sidebar's start and end are plain text).
+    const shownTime = await page.evaluate(() =>
+      [...document.querySelectorAll("input")].map((i) => i.value).find((v) => /\d{1,2}:\d{2}:\d{2}/.test(v)),
+    );
+    // Anything the app shows as an alert (toasts, panel errors) is worth a look at the picture.
+    const alerts = await page.evaluate(() =>
+      [...document.querySelectorAll('[role="alert"]')].map((e) => e.innerText.trim()).filter((t) => t !== ""),
+    );
+    for (const a of alerts) log(`WARNING: the app shows an alert: ${a.replace(/\s+/g, " ").slice(0, 300)}`);
     log(`WebGL renderer: ${webgl}`);
     log(`playback clock shows: ${shownTime ?? "(not found)"}; asked for ${rfc3339(seekNs)} (start + ${seekS.toFixed(3)} s)`);
     log(`wrote ${opts.out} (${opts.width}x${opts.height}) in ${((Date.now() - t0) / 1000).toFixed(1)} s`);
@@ -334,6 +352,6 @@ async function main() {
 }
 
 main().catch((e) => {
-  console.error("[screenshot] failed:", e?.stack ?? e);
+  console.error("[screenshot] failed:", process.env.DEBUG ? e?.stack ?? e : e?.message ?? e);
   process.exit(1);
 });
