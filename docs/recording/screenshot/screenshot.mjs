@@ -13,7 +13,8 @@
 //   3. opens ?ds=remote-file&ds.url=<file>&layoutId=hhma&time=<start+seek> in Debian's
 //      Chromium through playwright-core (no browser download), all other hosts blocked,
 //   4. waits until the panels stop changing, saves OUT.png and prints what it did.
-import { McapIndexedReader } from "@mcap/core";
+import { McapIndexedReader, McapStreamReader } from "@mcap/core";
+import { decompress as zstdDecompress } from "fzstd";
 import fs from "node:fs";
 import fsp from "node:fs/promises";
 import http from "node:http";
@@ -97,12 +98,10 @@ async function mcapSummary(file) {
     try {
       reader = await McapIndexedReader.Initialize({ readable });
     } catch (e) {
-      // The viewer's remote-file source needs the summary and index too.
-      throw new Error(
-        `${file} has no readable MCAP summary/index (${e.message}). ` +
-          "A recording that was not closed cleanly ends without one; write it to the end " +
-          "(close the MCAP writer) or re-index it first (e.g. 'mcap recover' of the mcap CLI).",
-      );
+      // No summary (a recording that was not closed cleanly, or written without one): the
+      // viewer then streams the whole file, and so do we, to find its time range.
+      log(`no MCAP summary/index (${e.message.replace(/ \[library=.*\]$/, "")}); scanning the whole file`);
+      return await mcapScan(file, size);
     }
     let start = reader.statistics?.messageStartTime;
     let end = reader.statistics?.messageEndTime;
@@ -121,6 +120,42 @@ async function mcapSummary(file) {
   } finally {
     await fh.close();
   }
+}
+
+async function mcapScan(file, size) {
+  const reader = new McapStreamReader({
+    validateCrcs: false,
+    decompressHandlers: { zstd: (data, decompressedSize) => zstdDecompress(data, new Uint8Array(Number(decompressedSize))) },
+  });
+  const schemas = new Map();
+  const channels = new Map();
+  let start, end;
+  let messageCount = 0;
+  let complete = true;
+  try {
+    for await (const chunk of fs.createReadStream(file)) {
+      reader.append(new Uint8Array(chunk.buffer, chunk.byteOffset, chunk.byteLength));
+      for (let rec; (rec = reader.nextRecord()) !== undefined; ) {
+        if (rec.type === "Schema") schemas.set(rec.id, rec);
+        else if (rec.type === "Channel") channels.set(rec.id, rec);
+        else if (rec.type === "Message") {
+          messageCount++;
+          if (start === undefined || rec.logTime < start) start = rec.logTime;
+          if (end === undefined || rec.logTime > end) end = rec.logTime;
+        }
+      }
+    }
+    complete = reader.done();
+  } catch (e) {
+    complete = false;
+    log(`stopped reading at an error: ${e.message}`);
+  }
+  if (!complete) log("the file ends mid-record (truncated): using the messages before that");
+  if (start === undefined) throw new Error(`${file}: no message found`);
+  const topics = [...channels.values()].map(
+    (ch) => `${ch.topic} (${schemas.get(ch.schemaId)?.name ?? "no schema"}, ${ch.messageEncoding})`,
+  );
+  return { start, end, size, topics, messageCount };
 }
 
 // Nanoseconds since the epoch (bigint) -> RFC 3339 with nanoseconds, as the app's `time` param takes.
