@@ -290,17 +290,24 @@ async function main() {
   ];
   const userDataDir = await fsp.mkdtemp(path.join(os.tmpdir(), "hhma-shot-chromium-"));
   log(`chromium ${opts.chromium} --headless ${args.join(" ")} --user-data-dir=${userDataDir}`);
-  const context = await chromium.launchPersistentContext(userDataDir, {
-    executablePath: opts.chromium,
-    headless: true,
-    chromiumSandbox: false,
-    args,
-    viewport: { width: opts.width, height: opts.height },
-    deviceScaleFactor: 1,
-    colorScheme: "dark",
-    timezoneId: "UTC",
-    locale: "en-US",
-  });
+  let context;
+  try {
+    context = await chromium.launchPersistentContext(userDataDir, {
+      executablePath: opts.chromium,
+      headless: true,
+      chromiumSandbox: false,
+      args,
+      viewport: { width: opts.width, height: opts.height },
+      deviceScaleFactor: 1,
+      colorScheme: "dark",
+      timezoneId: "UTC",
+      locale: "en-US",
+    });
+  } catch (e) {
+    server.close();
+    await fsp.rm(userDataDir, { recursive: true, force: true });
+    throw e;
+  }
   const blocked = new Set();
   const problems = [];
   try {
