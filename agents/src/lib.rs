@@ -10,6 +10,7 @@ pub mod mission;
 pub mod outbox;
 pub mod planner;
 pub mod policy;
+pub mod tap;
 pub mod uav;
 pub mod usv;
 pub mod uuv;

@@ -16,6 +16,7 @@ use crate::control::{GeometricController, MovingController, PolicyController};
 use crate::outbox::link_between;
 use crate::planner::{Planner, PlannerKind};
 use crate::policy::{PolicyError, PolicyFiles, Role};
+use crate::tap::{FrameFate, Outcome, Tap};
 use crate::uav::UavComputer;
 use crate::usv::UsvComputer;
 use crate::uuv::UuvComputer;
@@ -23,7 +24,7 @@ use hhma_links::emulator::Fate;
 use hhma_links::emulator::LinkReport;
 use hhma_links::msg::LinkMsg;
 use hhma_links::wire;
-use hhma_links::{Frame, FrameEmulator, VehicleId};
+use hhma_links::{Frame, FrameEmulator, Key, Link, Run, VehicleId};
 use hhma_sim::config::Scenario;
 use hhma_sim::world::{
     uuv_index, Commands, Found, Sensing, Snapshot, Starts, World, UUVS_PER_FORMATION,
@@ -92,6 +93,31 @@ pub struct Delivered {
     pub at: f64,
 }
 
+/// A frame the emulator scheduled: its message and what a [`Tap`] reports
+/// of it when its fate comes.
+struct InFlight {
+    msg: LinkMsg,
+    link: Link,
+    src: VehicleId,
+    dst: VehicleId,
+    sent: f64,
+    bytes: usize,
+}
+
+impl InFlight {
+    fn fate(&self, outcome: Outcome) -> FrameFate<'_> {
+        FrameFate {
+            link: self.link,
+            src: self.src,
+            dst: self.dst,
+            sent: self.sent,
+            bytes: self.bytes,
+            msg: &self.msg,
+            outcome,
+        }
+    }
+}
+
 /// The ocean's side of the mission loop: the world, the link emulator and the
 /// episode's records. Both transports drive it in the same order per tick —
 /// [`Ocean::sense`], [`Ocean::deliver`], the computers, [`Ocean::submit`] for each
@@ -104,12 +130,13 @@ pub struct Ocean {
     spec_seed: u64,
     planner: String,
     record: bool,
-    /// The message of every frame in flight, by its emulator submit order.
-    in_flight: HashMap<u64, LinkMsg>,
+    /// Every frame in flight, by its emulator submit order.
+    in_flight: HashMap<u64, InFlight>,
     submitted: u64,
     trace: Vec<Snapshot>,
     detections: Vec<(f64, [f64; 3])>,
     digest: blake3::Hasher,
+    tap: Option<Box<dyn Tap>>,
 }
 
 impl Ocean {
@@ -150,7 +177,18 @@ impl Ocean {
             trace: Vec::new(),
             detections: Vec::new(),
             digest: blake3::Hasher::new(),
+            tap: None,
         }
+    }
+
+    /// Hands everything this episode's ocean sees to `tap` from now on.
+    pub fn set_tap(&mut self, tap: Box<dyn Tap>) {
+        self.tap = Some(tap);
+    }
+
+    /// The tap, for the transport to add what crossed its wire.
+    pub fn tap(&mut self) -> Option<&mut (dyn Tap + 'static)> {
+        self.tap.as_deref_mut()
     }
 
     /// Every vehicle in the fixed processing order (commands go in this order).
@@ -172,6 +210,9 @@ impl Ocean {
         // the exact bits.
         postcard::to_io(&snap, &mut self.digest)
             .expect("postcard serialisation into a hasher cannot fail");
+        if let Some(tap) = &mut self.tap {
+            tap.sensed(&snap, &sensing);
+        }
         if self.record {
             self.trace.push(snap);
         }
@@ -183,10 +224,14 @@ impl Ocean {
     pub fn deliver(&mut self, now: f64) -> Vec<Delivered> {
         let mut out = Vec::new();
         for d in self.emu.due(now) {
-            let msg = self
+            let flight = self
                 .in_flight
                 .remove(&d.seq)
                 .expect("every queued frame's message is in flight");
+            if let Some(tap) = &mut self.tap {
+                tap.frame(&flight.fate(Outcome::Delivered { at: d.at }));
+            }
+            let msg = flight.msg;
             if let (VehicleId::Usv { .. }, LinkMsg::Report(r)) = (d.frame.dst, &msg) {
                 if r.detected() {
                     self.detections.push((
@@ -204,8 +249,11 @@ impl Ocean {
                 at: d.at,
             });
         }
-        for seq in self.emu.take_late_drops() {
-            self.in_flight.remove(&seq);
+        for (seq, reason) in self.emu.take_late_drops() {
+            let flight = self.in_flight.remove(&seq);
+            if let (Some(tap), Some(f)) = (&mut self.tap, flight) {
+                tap.frame(&f.fate(Outcome::Dropped(reason)));
+            }
         }
         out
     }
@@ -249,17 +297,34 @@ impl Ocean {
         ) else {
             return false;
         };
+        let sent = send_time.max(self.world.time());
+        let bytes = payload.len();
         let fate = self.emu.submit(Frame {
             link,
             src,
             dst,
-            send_time: send_time.max(self.world.time()),
+            send_time: sent,
             src_pos,
             dst_pos,
             payload,
         });
-        if matches!(fate, Fate::Delivered { .. }) {
-            self.in_flight.insert(self.submitted, msg);
+        let flight = InFlight {
+            msg,
+            link,
+            src,
+            dst,
+            sent,
+            bytes,
+        };
+        match fate {
+            Fate::Delivered { .. } => {
+                self.in_flight.insert(self.submitted, flight);
+            }
+            Fate::Dropped(reason) => {
+                if let Some(tap) = &mut self.tap {
+                    tap.frame(&flight.fate(Outcome::Dropped(reason)));
+                }
+            }
         }
         self.submitted += 1;
         true
@@ -270,8 +335,19 @@ impl Ocean {
         self.world.advance(commands);
     }
 
-    /// The episode's outcome and counters.
-    pub fn finish(self) -> EpisodeResult {
+    /// The episode's outcome and counters, with the `policy_fallbacks` the
+    /// computers counted (only their transport knows them).
+    pub fn finish(mut self, policy_fallbacks: u64) -> EpisodeResult {
+        let tap = self.tap.take();
+        let mut result = self.result();
+        result.policy_fallbacks = policy_fallbacks;
+        if let Some(mut tap) = tap {
+            tap.finished(&result);
+        }
+        result
+    }
+
+    fn result(self) -> EpisodeResult {
         let world = &self.world;
         let found: Option<Found> = world.found();
         let stats = self.emu.stats();
@@ -373,6 +449,14 @@ impl Mission {
         self.ocean.world()
     }
 
+    /// Hands what this episode sees to `tap` ([`Ocean::set_tap`]), and what
+    /// would cross the wire between processes: every vehicle's sensors and
+    /// each frame as sent (`tx`) and as delivered (`rx`), under the keys of
+    /// the run named `in-process`.
+    pub fn set_tap(&mut self, tap: Box<dyn Tap>) {
+        self.ocean.set_tap(tap);
+    }
+
     /// Formation `f`'s USV computer.
     pub fn usv(&self, f: usize) -> &UsvComputer {
         &self.usvs[f]
@@ -396,10 +480,14 @@ impl Mission {
         };
         let (tick, now) = (self.ocean.world().tick(), self.ocean.world().time());
         let mut inbox: BTreeMap<VehicleId, Vec<(VehicleId, LinkMsg)>> = BTreeMap::new();
-        for d in self.ocean.deliver(now) {
+        let delivered = self.ocean.deliver(now);
+        let ids = self.ocean.vehicles().to_vec();
+        if let Some(tap) = self.ocean.tap() {
+            wire_in(tap, tick, now, &ids, &sensing, &delivered);
+        }
+        for d in delivered {
             inbox.entry(d.dst).or_default().push((d.src, d.msg));
         }
-        let ids = self.ocean.vehicles().to_vec();
         let mut commands = Commands::new();
         for id in ids {
             let (Some(sensors), Some(c)) = (sensing.of(id), self.computer(id)) else {
@@ -414,6 +502,10 @@ impl Mission {
             }
             for o in out.frames {
                 let payload = wire::encode_link(tick, id, &o.msg);
+                if let (Some(tap), Some(link)) = (self.ocean.tap(), link_between(id, o.dst)) {
+                    let key = Key::LinkTx { link, src: id }.to_keyexpr(&in_process_run());
+                    tap.wire(now, &key, &payload, &[]);
+                }
                 self.ocean.submit(id, o.dst, o.msg, payload);
             }
             commands.insert(id, out.command);
@@ -427,10 +519,43 @@ impl Mission {
     pub fn finish(self) -> EpisodeResult {
         let policy_fallbacks = self.usvs.iter().map(UsvComputer::fallbacks).sum::<u64>()
             + self.uuvs.iter().map(UuvComputer::fallbacks).sum::<u64>();
-        let mut result = self.ocean.finish();
+        let mut result = self.ocean.finish(policy_fallbacks);
         result.estimates = self.estimates;
-        result.policy_fallbacks = policy_fallbacks;
         result
+    }
+}
+
+/// The run name of the keys an in-process [`Tap`] is shown.
+fn in_process_run() -> Run {
+    Run::new("in-process").expect("a valid run name")
+}
+
+/// Shows `tap` the wire traffic into the computers at the start of `tick`:
+/// the frames due now on their `rx` keys, then every vehicle's sensors, in
+/// the order the Zenoh sim publishes them.
+fn wire_in(
+    tap: &mut dyn Tap,
+    tick: u64,
+    now: f64,
+    ids: &[VehicleId],
+    sensing: &Sensing,
+    delivered: &[Delivered],
+) {
+    let run = in_process_run();
+    for d in delivered {
+        let key = Key::LinkRx {
+            link: d.link,
+            dst: d.dst,
+        };
+        tap.wire(now, &key.to_keyexpr(&run), &d.payload, &[]);
+    }
+    for (id, sensors) in ids.iter().filter_map(|&id| Some((id, sensing.of(id)?))) {
+        let payload = wire::encode(&wire::Envelope {
+            tick,
+            sender: id,
+            body: sensors.into(),
+        });
+        tap.wire(now, &Key::Sensors(id).to_keyexpr(&run), &payload, &[]);
     }
 }
 

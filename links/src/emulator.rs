@@ -535,7 +535,7 @@ pub struct FrameEmulator {
     fading_streams: HashMap<VehicleId, Stream>,
     queue: BinaryHeap<Reverse<Pending>>,
     submitted: u64,
-    late_drops: Vec<u64>,
+    late_drops: Vec<(u64, DropReason)>,
     stats: EmulatorStats,
 }
 
@@ -639,7 +639,7 @@ impl FrameEmulator {
                 let stats = &mut self.stats.acoustic;
                 if let Some(reason) = m.spoilt(&p.frame, arr, &self.acoustic, self.sound_speed) {
                     stats.record(Fate::Dropped(reason), 0.0);
-                    self.late_drops.push(p.seq);
+                    self.late_drops.push((p.seq, reason));
                     continue;
                 }
                 stats.record(Fate::Delivered { at: p.at }, p.at - p.frame.send_time);
@@ -657,8 +657,9 @@ impl FrameEmulator {
     }
 
     /// Submit orders of the scheduled frames that [`Self::due`] found spoilt
-    /// since the last call: their submitter can forget what it attached to them.
-    pub fn take_late_drops(&mut self) -> Vec<u64> {
+    /// since the last call, and why: their submitter can forget what it
+    /// attached to them (and a recorder log their fate).
+    pub fn take_late_drops(&mut self) -> Vec<(u64, DropReason)> {
         std::mem::take(&mut self.late_drops)
     }
 

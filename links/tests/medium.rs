@@ -59,7 +59,12 @@ fn frame(src: VehicleId, dst: VehicleId, t: f64, bytes: usize) -> Frame {
 fn run(emu: &mut FrameEmulator, frames: Vec<Frame>) -> (Vec<Fate>, Vec<u64>, Vec<u64>) {
     let fates = frames.into_iter().map(|f| emu.submit(f)).collect();
     let arrived = emu.due(f64::INFINITY).iter().map(|d| d.seq).collect();
-    (fates, arrived, emu.take_late_drops())
+    let late = emu
+        .take_late_drops()
+        .into_iter()
+        .map(|(seq, _)| seq)
+        .collect();
+    (fates, arrived, late)
 }
 
 /// UUV 1 sends at 0 s, UUV 2 at 0.01 s, both to the USV. At the USV the first

@@ -32,6 +32,7 @@ use crate::Input;
 use hhma_agents::mission::{Delivered, EpisodeSpec, Ocean};
 use hhma_agents::planner::PlannerKind;
 use hhma_agents::policy::PolicyFiles;
+use hhma_agents::tap::Tap;
 use hhma_links::msg::{Actuators, Command};
 use hhma_links::stats::quantile;
 use hhma_links::wire;
@@ -184,6 +185,8 @@ pub struct SimCore {
     status: StatusClock,
     transmits: VecDeque<Transmit>,
     lines: VecDeque<SimLine>,
+    /// The recorder, until the first episode's ocean takes it.
+    tap: Option<Box<dyn Tap>>,
 }
 
 /// Milliseconds by which `actual` is past `scheduled` (0 when early).
@@ -212,8 +215,15 @@ impl SimCore {
             status,
             transmits: VecDeque::new(),
             lines: VecDeque::new(),
+            tap: None,
             cfg,
         }
+    }
+
+    /// Records the first episode into `tap`: everything its ocean sees, and
+    /// every message this core receives or publishes (from the first hello).
+    pub fn set_tap(&mut self, tap: Box<dyn Tap>) {
+        self.tap = Some(tap);
     }
 
     fn ocean(cfg: &SimConfig, episode: u32) -> Ocean {
@@ -248,7 +258,12 @@ impl SimCore {
 
     /// The next message to publish.
     pub fn poll_transmit(&mut self) -> Option<Transmit> {
-        self.transmits.pop_front()
+        let t = self.transmits.pop_front()?;
+        if let Some((tap, time)) = wire_tap(&mut self.phase, &mut self.tap) {
+            let key = t.key.to_keyexpr(&self.cfg.run);
+            tap.wire(time, &key, &t.payload, &t.attachment);
+        }
+        Some(t)
     }
 
     /// The next stdout line.
@@ -293,7 +308,12 @@ impl SimCore {
                 key,
                 payload,
                 attachment,
-            } => self.sample(&key, payload, attachment.as_deref(), now),
+            } => {
+                if let Some((tap, time)) = wire_tap(&mut self.phase, &mut self.tap) {
+                    tap.wire(time, &key, &payload, attachment.as_deref().unwrap_or(&[]));
+                }
+                self.sample(&key, payload, attachment.as_deref(), now)
+            }
         }
         self.progress(now);
     }
@@ -583,7 +603,10 @@ impl SimCore {
     }
 
     fn start_episode(&mut self, number: u32, now: Instant) {
-        let ocean = Self::ocean(&self.cfg, number);
+        let mut ocean = Self::ocean(&self.cfg, number);
+        if let Some(tap) = self.tap.take() {
+            ocean.set_tap(tap);
+        }
         let pace = match self.cfg.clock {
             ClockMode::Lockstep => Pace::Lockstep {
                 expected: BTreeSet::new(),
@@ -827,8 +850,7 @@ impl SimCore {
         };
         let ep = *ep;
         let wall_s = now.saturating_duration_since(ep.started).as_secs_f64();
-        let mut result = ep.ocean.finish();
-        result.policy_fallbacks = ep.fallbacks.values().sum();
+        let mut result = ep.ocean.finish(ep.fallbacks.values().sum());
         let trace = self.cfg.trace.then(|| std::mem::take(&mut result.trace));
         let detections = self
             .cfg
@@ -873,6 +895,21 @@ impl SimCore {
                 deadline: now + self.cfg.wait_agents,
             };
         }
+    }
+}
+
+/// The recorder and the sim time to stamp a message with (0 before the
+/// episode).
+fn wire_tap<'a>(
+    phase: &'a mut Phase,
+    pending: &'a mut Option<Box<dyn Tap>>,
+) -> Option<(&'a mut (dyn Tap + 'static), f64)> {
+    match phase {
+        Phase::Running(ep) => {
+            let t = ep.ocean.world().time();
+            ep.ocean.tap().map(|tap| (tap, t))
+        }
+        _ => pending.as_deref_mut().map(|tap| (tap, 0.0)),
     }
 }
 

@@ -149,6 +149,45 @@ pub struct Scenario {
     pub formations: Vec<FormationConfig>,
     /// The emulated acoustic and RF channels (default: ideal, as the paper assumes).
     pub links: hhma_links::LinkConfig,
+    /// Where on Earth the scenario's origin lies (recordings place the vehicles on a map).
+    pub geo: GeoConfig,
+}
+
+/// The geodetic point of the scenario's origin (x east, y north, z up, in
+/// metres), so a recording can give each vehicle a latitude and longitude.
+/// Nothing in the simulation reads it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GeoConfig {
+    /// Latitude of the origin (degrees, WGS 84).
+    pub latitude: f64,
+    /// Longitude of the origin (degrees, WGS 84).
+    pub longitude: f64,
+}
+
+impl Default for GeoConfig {
+    /// At sea, in the Bay of Biscay off Brittany.
+    fn default() -> Self {
+        GeoConfig {
+            latitude: 47.5,
+            longitude: -5.0,
+        }
+    }
+}
+
+impl GeoConfig {
+    /// [latitude, longitude] (degrees) of the local point `p` (m east, north),
+    /// on a local tangent plane: metres per degree of the WGS 84 ellipsoid at
+    /// the origin's latitude, exact to centimetres over a few kilometres.
+    pub fn lat_lon(&self, p: [f64; 2]) -> [f64; 2] {
+        let phi = self.latitude.to_radians();
+        let per_deg_lat = 111_132.92 - 559.82 * (2.0 * phi).cos() + 1.175 * (4.0 * phi).cos();
+        let per_deg_lon = 111_412.84 * phi.cos() - 93.5 * (3.0 * phi).cos();
+        [
+            self.latitude + p[1] / per_deg_lat,
+            self.longitude + p[0] / per_deg_lon.max(1e-9),
+        ]
+    }
 }
 
 impl Default for Scenario {
@@ -165,6 +204,7 @@ impl Default for Scenario {
             baselines: BaselineConfig::default(),
             formations: vec![FormationConfig { origin: [0.0, 0.0] }],
             links: hhma_links::LinkConfig::default(),
+            geo: GeoConfig::default(),
         }
     }
 }
@@ -310,6 +350,16 @@ impl Scenario {
     fn validate(&self) -> Result<(), Bad> {
         use std::f64::consts::PI;
         let m = &self.mission;
+        check(
+            "geo.latitude",
+            self.geo.latitude,
+            Interval::closed(-89.0, 89.0),
+        )?;
+        check(
+            "geo.longitude",
+            self.geo.longitude,
+            Interval::closed(-180.0, 180.0),
+        )?;
         check("mission.dt", m.dt, positive(10.0))?;
         check("mission.max_time", m.max_time, positive(1e6))?;
         check(
