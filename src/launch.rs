@@ -4,7 +4,7 @@
 
 use crate::children::{sibling, Logs, Proc};
 use anyhow::{Context, Result};
-use hhma_agents::mission::{run_episode, EpisodeResult, EpisodeSpec, Ocean};
+use hhma_agents::mission::{EpisodeResult, EpisodeSpec, Ocean};
 use hhma_agents::planner::PlannerKind;
 use hhma_agents::policy::PolicyFiles;
 use hhma_links::VehicleId;
@@ -46,6 +46,9 @@ pub struct RunSummary {
     pub episodes: Vec<RunEpisode>,
     /// Processes that exited before they were told to (name and status).
     pub died: Vec<String>,
+    /// What `--record` wrote (in process; over Zenoh the sim logs it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<hhma_record::RecordStats>,
 }
 
 /// What `hhma run` was asked to do, resolved.
@@ -63,13 +66,21 @@ pub struct RunPlan<'a> {
     pub out: &'a Path,
     /// The processes' logs on this terminal instead of `out/logs/`.
     pub verbose: bool,
+    /// Record the (single) episode to this MCAP file.
+    pub record: Option<&'a Path>,
 }
 
 impl RunPlan<'_> {
     /// Bad values, before anything starts: the checks `hhma-sim` makes of the
     /// same flags.
     pub fn check(&self) -> Result<()> {
-        hhma_node::checks::run_flags(self.episodes, self.speed, self.tick_timeout)
+        hhma_node::checks::run_flags(self.episodes, self.speed, self.tick_timeout)?;
+        if self.record.is_some() && self.episodes > 1 {
+            return Err(hhma_node::usage(
+                "--record records one episode: drop --episodes",
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -85,17 +96,22 @@ fn clock_name(c: ClockMode) -> &'static str {
 /// # Errors
 /// A policy file stopped loading after the caller checked it.
 pub fn in_process(plan: &RunPlan) -> Result<RunSummary> {
+    let mut recording = None;
     let episodes = (0..plan.episodes)
         .map(|i| {
             let started = Instant::now();
-            let result = run_episode(&EpisodeSpec {
+            let spec = EpisodeSpec {
                 scenario: plan.scenario,
                 planner: plan.planner,
                 policies: plan.policies,
                 seed: plan.seed + i,
                 record: true,
-            })
-            .map_err(|e| anyhow::anyhow!("seed {}: {e}", plan.seed + i))?;
+            };
+            let (result, stats) = crate::recording::episode(&spec, plan.record)
+                .map_err(|e| e.context(format!("seed {}", plan.seed + i)))?;
+            if stats.is_some() {
+                recording = stats;
+            }
             let ticks_per_s = result.ticks as f64 / started.elapsed().as_secs_f64().max(1e-9);
             Ok(RunEpisode {
                 result,
@@ -112,6 +128,7 @@ pub fn in_process(plan: &RunPlan) -> Result<RunSummary> {
         clock: "lockstep",
         episodes,
         died: Vec::new(),
+        recording,
     })
 }
 
@@ -131,6 +148,15 @@ fn status_line(text: &str) {
 pub fn zenoh(plan: &RunPlan) -> Result<RunSummary> {
     std::fs::create_dir_all(plan.out)
         .with_context(|| format!("creating {}", plan.out.display()))?;
+    if let Some(file) = plan.record {
+        // The sim writes it; a bad path is told here, before anything starts.
+        std::fs::File::create(file).map_err(|e| {
+            hhma_node::usage(format!(
+                "cannot create the recording {}: {e}",
+                file.display()
+            ))
+        })?;
+    }
     // Agents and sim read the very scenario this process resolved (overrides included).
     let scenario_file = plan.out.join("scenario.toml");
     let text = toml::to_string(plan.scenario).context("serialising the scenario")?;
@@ -172,6 +198,11 @@ pub fn zenoh(plan: &RunPlan) -> Result<RunSummary> {
                 &plan.episodes.to_string(),
             ])
             .args(["--run", &run, "--listen", &endpoint, "--trace"])
+            .args(
+                plan.record
+                    .map(|f| vec!["--record".into(), f.as_os_str().to_owned()])
+                    .unwrap_or_default(),
+            )
             .args(["--tick-timeout", &plan.tick_timeout.to_string()])
             .args([
                 "--clock",
@@ -287,6 +318,7 @@ pub fn zenoh(plan: &RunPlan) -> Result<RunSummary> {
         clock: clock_name(plan.clock),
         episodes: episodes.into_iter().map(into_run_episode).collect(),
         died,
+        recording: None,
     })
 }
 

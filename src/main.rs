@@ -7,6 +7,7 @@ mod cmd;
 mod launch;
 mod paper;
 mod plot;
+mod recording;
 mod stats;
 
 use clap::{Parser, Subcommand};

@@ -90,6 +90,11 @@ pub struct SimArgs {
     /// Print the scenario's vehicle ids, one per line, and exit.
     #[arg(long)]
     pub print_vehicles: bool,
+    /// Record the episode to this MCAP file (one episode only): every
+    /// message on the wire, the true state, the scene and each frame's fate
+    /// (docs/architecture.md#recording).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
 }
 
 /// A wake-up at one instant, slept on a blocking thread: tokio's timer wheel
@@ -353,8 +358,18 @@ pub async fn run(args: SimArgs) -> Result<()> {
         return crate::acl::print(&args.config, &args.run, args.print_acl);
     }
     let cfg = config(&args)?;
+    let recorder = match &args.record {
+        Some(_) if cfg.episodes > 1 => {
+            return Err(usage("--record records one episode: drop --episodes"))
+        }
+        Some(file) => Some(hhma_record::Recorder::create(file, &cfg.scenario).map_err(usage)?),
+        None => None,
+    };
     let run = cfg.run.clone();
     let mut core = SimCore::new(cfg, Instant::now());
+    if let Some(r) = &recorder {
+        core.set_tap(r.tap());
+    }
     let (mut shell, endpoint) = Shell::open(&args, &run, core.vehicles()).await?;
     out(&SimLine::Ready {
         endpoint,
@@ -389,6 +404,17 @@ pub async fn run(args: SimArgs) -> Result<()> {
         }
     };
     let Shell { session, .. } = shell;
+    // The episode's tap went with its ocean; a run cut short drops the core's.
+    drop(core);
+    if let Some(r) = recorder {
+        let stats = r.finish()?;
+        tracing::info!(
+            "recording: {} messages, {} dropped, {} bytes",
+            stats.messages,
+            stats.dropped,
+            stats.bytes
+        );
+    }
     session
         .close()
         .await

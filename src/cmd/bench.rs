@@ -81,6 +81,7 @@ pub fn run(a: Args) -> Result<()> {
             tick_timeout: 10.0,
             out: &a.out,
             verbose: false,
+            record: None,
         };
         plan.check()?;
         let z = launch::zenoh(&plan)?;

@@ -3,8 +3,9 @@
 
 use crate::args::{motion_name, EpisodeArgs};
 use crate::plot;
+use crate::recording;
 use anyhow::{Context, Result};
-use hhma_agents::mission::{run_episode, EpisodeResult, EpisodeSpec};
+use hhma_agents::mission::{EpisodeResult, EpisodeSpec};
 use hhma_sim::config::Scenario;
 use std::path::{Path, PathBuf};
 
@@ -19,23 +20,30 @@ pub struct Args {
     /// Output directory for trajectory.png and episode.json.
     #[arg(long, default_value = "out/episode")]
     out: PathBuf,
+    /// Record the episode to this MCAP file (docs/architecture.md#recording).
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
 }
 
 pub fn run(a: Args) -> Result<()> {
     let sc = a.setup.load()?;
     let (planner, policies) = a.setup.planner(&a.planner)?;
-    let ep = run_episode(&EpisodeSpec {
+    let spec = EpisodeSpec {
         scenario: &sc,
         planner,
         policies: &policies,
         seed: a.setup.seed(&sc),
         record: true,
-    })?;
+    };
+    let (ep, stats) = recording::episode(&spec, a.record.as_deref())?;
     let png = plot_trajectory(&sc, &ep, &a.out)?;
     let json = serde_json::to_string(&ep)?;
     std::fs::write(a.out.join("episode.json"), format!("{json}\n"))?;
     print_summary(&sc, &ep);
     println!("  wrote {}", png.display());
+    if let (Some(file), Some(s)) = (&a.record, &stats) {
+        recording::print_stats(file, s);
+    }
     if a.json {
         println!("{json}");
     }

@@ -41,6 +41,10 @@ pub struct Args {
     /// Output directory for trajectory.png, scenario.toml and logs/.
     #[arg(long, default_value = "out/run")]
     out: PathBuf,
+    /// Record the episode to this MCAP file (one episode; over Zenoh the sim
+    /// writes it): docs/architecture.md#recording.
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
 }
 
 /// Exit code 1 when any process died; the summary is printed first either way.
@@ -58,6 +62,7 @@ pub fn run(a: Args) -> Result<()> {
         tick_timeout: a.tick_timeout,
         out: &a.out,
         verbose: a.verbose,
+        record: a.record.as_deref(),
     };
     if a.in_process && a.clock == ClockMode::Realtime {
         return Err(usage(
@@ -91,6 +96,9 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(last) = summary.episodes.last() {
         let png = plot_trajectory(&sc, &last.result, &a.out)?;
         println!("  wrote {}", png.display());
+    }
+    if let (Some(file), Some(s)) = (&a.record, &summary.recording) {
+        crate::recording::print_stats(file, s);
     }
     for d in &summary.died {
         eprintln!("error: {d}");

@@ -1,0 +1,14 @@
+//! Episode recordings as MCAP files (docs/architecture.md#recording).
+//!
+//! [`convert`] turns what an [`Ocean`](hhma_agents::mission::Ocean) saw —
+//! every tick's state, each frame's fate, the wire traffic — into Foxglove
+//! messages, with no IO; [`writer`] runs it on its own thread behind a bounded
+//! queue, so recording never blocks the mission loop (what does not fit is
+//! counted, not waited for). The in-process loop and the Zenoh sim hand it the
+//! same [`Tap`](hhma_agents::tap::Tap) calls, so both record the same channels.
+
+pub mod convert;
+pub mod messages;
+pub mod writer;
+
+pub use writer::{RecordError, RecordStats, Recorder};

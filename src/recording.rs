@@ -1,0 +1,42 @@
+//! `--record FILE.mcap` for the in-process commands (`hhma episode`, `hhma
+//! run --in-process`): one episode through a recorder's tap.
+
+use anyhow::Result;
+use hhma_agents::mission::{EpisodeResult, EpisodeSpec, Mission};
+use hhma_node::usage;
+use hhma_record::{RecordStats, Recorder};
+use std::path::Path;
+
+/// Runs `spec`'s episode, recording it to `file` when given. The file is
+/// created before the episode starts, so a bad path costs no episode.
+///
+/// # Errors
+/// The file cannot be created (a usage error naming it), a policy file is
+/// refused, or a write failed.
+pub fn episode(
+    spec: &EpisodeSpec,
+    file: Option<&Path>,
+) -> Result<(EpisodeResult, Option<RecordStats>)> {
+    let recorder = file
+        .map(|f| Recorder::create(f, spec.scenario).map_err(usage))
+        .transpose()?;
+    let mut m = Mission::from_spec(spec)?;
+    if let Some(r) = &recorder {
+        m.set_tap(r.tap());
+    }
+    while m.step() {}
+    let result = m.finish();
+    let stats = recorder.map(Recorder::finish).transpose()?;
+    Ok((result, stats))
+}
+
+/// One line saying what a recording holds and lost.
+pub fn print_stats(file: &Path, s: &RecordStats) {
+    println!(
+        "  recorded {}: {} messages, {} bytes, {} dropped (writer queue full)",
+        file.display(),
+        s.messages,
+        s.bytes,
+        s.dropped
+    );
+}
