@@ -107,8 +107,7 @@ pub fn in_process(plan: &RunPlan) -> Result<RunSummary> {
                 seed: plan.seed + i,
                 record: true,
             };
-            let (result, stats) = crate::recording::episode(&spec, plan.record)
-                .map_err(|e| e.context(format!("seed {}", plan.seed + i)))?;
+            let (result, stats) = crate::recording::episode(&spec, plan.record)?;
             if stats.is_some() {
                 recording = stats;
             }

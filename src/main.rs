@@ -42,6 +42,9 @@ enum Cmd {
     /// The human command centre: print the formation summaries the UAV relays
     /// and send an operator override (--override/--estimate, --mtp, --clear).
     Hcc(cmd::hcc::Args),
+    /// Record a run from outside: every message on `hhma/<run>/**` to an MCAP
+    /// file, as a second machine would (`--record` on run/episode records more).
+    Record(cmd::record::Args),
     /// Check ONNX policy files against their contract and run them on both backends.
     Inspect(cmd::inspect::Args),
     /// Policy files from elsewhere: `adopt` makes a PyTorch export a contract file.
@@ -63,6 +66,7 @@ fn main() -> ExitCode {
         Cmd::Run(a) => cmd::run::run(a),
         Cmd::Bench(a) => cmd::bench::run(a),
         Cmd::Hcc(a) => cmd::hcc::run(a),
+        Cmd::Record(a) => cmd::record::run(a),
         Cmd::Inspect(a) => cmd::inspect::run(a),
         Cmd::Policy(a) => cmd::policy::run(a),
         Cmd::Train(a) => cmd::train::run(a),

@@ -20,7 +20,7 @@ pub fn episode(
     let recorder = file
         .map(|f| Recorder::create(f, spec.scenario).map_err(usage))
         .transpose()?;
-    let mut m = Mission::from_spec(spec)?;
+    let mut m = Mission::from_spec(spec).map_err(|e| anyhow::anyhow!("seed {}: {e}", spec.seed))?;
     if let Some(r) = &recorder {
         m.set_tap(r.tap());
     }

@@ -338,7 +338,14 @@ impl Ocean {
     /// The episode's outcome and counters, with the `policy_fallbacks` the
     /// computers counted (only their transport knows them).
     pub fn finish(mut self, policy_fallbacks: u64) -> EpisodeResult {
-        let tap = self.tap.take();
+        let mut tap = self.tap.take();
+        if let Some(tap) = &mut tap {
+            let mut left: Vec<_> = self.in_flight.iter().collect();
+            left.sort_by_key(|(seq, _)| **seq);
+            for (_, f) in left {
+                tap.frame(&f.fate(Outcome::InFlight));
+            }
+        }
         let mut result = self.result();
         result.policy_fallbacks = policy_fallbacks;
         if let Some(mut tap) = tap {

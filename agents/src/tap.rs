@@ -19,6 +19,8 @@ pub enum Outcome {
     Delivered { at: f64 },
     /// Lost, and why.
     Dropped(DropReason),
+    /// Still on its way when the episode ended.
+    InFlight,
 }
 
 /// One link frame whose fate is decided.
@@ -41,7 +43,8 @@ pub trait Tap: Send {
     /// Every tick's true state and what each vehicle sensed, the episode's
     /// last state included.
     fn sensed(&mut self, snapshot: &Snapshot, sensing: &Sensing);
-    /// A frame dropped at submission, delivered, or spoilt when it fell due.
+    /// A frame dropped at submission, delivered, spoilt when it fell due, or
+    /// (at the end, in submit order) still in flight.
     fn frame(&mut self, frame: &FrameFate<'_>);
     /// A message as it crossed the wire at sim time `time` (s): its key under
     /// `hhma/<run>/`, envelope and attachment (empty in process).

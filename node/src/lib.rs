@@ -27,6 +27,7 @@ pub mod floor;
 pub mod hcc;
 pub mod inbox;
 pub mod policies;
+pub mod recorder;
 pub mod session;
 pub mod signal;
 pub mod sim;

@@ -194,6 +194,7 @@ pub fn fate_name(outcome: Outcome) -> &'static str {
         Outcome::Dropped(DropReason::Loss) => "dropped_loss",
         Outcome::Dropped(DropReason::Collision) => "dropped_collision",
         Outcome::Dropped(DropReason::HalfDuplex) => "dropped_half_duplex",
+        Outcome::InFlight => "in_flight",
     }
 }
 
@@ -281,7 +282,7 @@ impl Converter {
             } => {
                 let (time, delay) = match outcome {
                     Outcome::Delivered { at } => (at, at - sent),
-                    Outcome::Dropped(_) => (sent, 0.0),
+                    Outcome::Dropped(_) | Outcome::InFlight => (sent, 0.0),
                 };
                 let time = nanos(time);
                 out.push(encoded(
@@ -503,5 +504,75 @@ impl Converter {
             pts.extend([origin, c[k], c[k], c[(k + 1) % 4]]);
         }
         pts
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Rotates `v` by the unit quaternion `q`.
+    fn rotate(q: &Quaternion, v: Vec3) -> Vec3 {
+        let (w, x, y, z) = (q.w, q.x, q.y, q.z);
+        let m = [
+            [
+                1.0 - 2.0 * (y * y + z * z),
+                2.0 * (x * y - w * z),
+                2.0 * (x * z + w * y),
+            ],
+            [
+                2.0 * (x * y + w * z),
+                1.0 - 2.0 * (x * x + z * z),
+                2.0 * (y * z - w * x),
+            ],
+            [
+                2.0 * (x * z - w * y),
+                2.0 * (y * z + w * x),
+                1.0 - 2.0 * (x * x + y * y),
+            ],
+        ];
+        [0, 1, 2].map(|r| m[r][0] * v[0] + m[r][1] * v[1] + m[r][2] * v[2])
+    }
+
+    /// The pose's orientation and the sonar sector drawn around it agree on
+    /// where the bow points: ahead along ψ, down for positive pitch.
+    #[test]
+    fn pose_orientation_and_sonar_sector_share_the_bow() {
+        let conv = Converter::new(&Scenario::default());
+        for (yaw, pitch) in [(0.0, 0.0), (1.0, 0.3), (-2.5, -0.6), (3.0, 0.7)] {
+            let bow = rotate(&orientation(yaw, pitch), [1.0, 0.0, 0.0]);
+            let expect = [
+                yaw.cos() * pitch.cos(),
+                yaw.sin() * pitch.cos(),
+                -pitch.sin(),
+            ];
+            for k in 0..3 {
+                assert!((bow[k] - expect[k]).abs() < 1e-12, "{yaw} {pitch}: {bow:?}");
+            }
+            // The sector's corners straddle the bow symmetrically: their mean
+            // direction from the sonar is the bow.
+            let pts = conv.cone([10.0, 20.0, -30.0], yaw, pitch);
+            let origin = pts[0];
+            let mean = [0, 1, 2].map(|k| (0..4).map(|c| pts[4 * c + 1][k]).sum::<f64>() / 4.0);
+            let dir = [0, 1, 2].map(|k| mean[k] - origin[k]);
+            let n = (dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]).sqrt();
+            for k in 0..3 {
+                assert!((dir[k] / n - bow[k]).abs() < 1e-9, "{yaw} {pitch}: {dir:?}");
+            }
+        }
+    }
+
+    /// A local offset lands that far from the origin on the globe
+    /// (haversine, mean Earth radius: within 0.5 % at a few hundred metres).
+    #[test]
+    fn lat_lon_puts_a_local_offset_at_its_distance() {
+        let geo = GeoConfig::default();
+        let [lat, lon] = geo.lat_lon([300.0, 400.0]);
+        let (p1, p2) = (geo.latitude.to_radians(), lat.to_radians());
+        let (dp, dl) = (p2 - p1, (lon - geo.longitude).to_radians());
+        let a = (dp / 2.0).sin().powi(2) + p1.cos() * p2.cos() * (dl / 2.0).sin().powi(2);
+        let d = 2.0 * 6_371_008.8 * a.sqrt().asin();
+        assert!((d - 500.0).abs() < 2.5, "{d} m");
+        assert!(lat > geo.latitude && lon > geo.longitude, "north-east");
     }
 }

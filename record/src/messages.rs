@@ -34,8 +34,8 @@ pub struct LinkFrame {
     /// When the sender handed it to its modem (s).
     pub sent: f64,
     pub bytes: u64,
-    /// `delivered`, or `dropped_range`, `dropped_loss`, `dropped_collision`,
-    /// `dropped_half_duplex`.
+    /// `delivered`, `dropped_range`, `dropped_loss`, `dropped_collision`,
+    /// `dropped_half_duplex`, or `in_flight` (still on its way at the end).
     pub fate: String,
     /// Arrival minus send time (s); 0 for a dropped frame.
     pub delay: f64,

@@ -45,6 +45,10 @@ pub struct Args {
     /// Real-time episodes per scenario (0: skip the real-time table).
     #[arg(long, default_value_t = 1)]
     realtime_episodes: u64,
+    /// Episodes per scenario run with and without `--record`, alternating, for
+    /// the recording table (0: skip it). The files go to OUT/record-*.mcap.
+    #[arg(long, default_value_t = 0)]
+    record_episodes: u64,
     /// Scratch directory for the processes' scenario files and logs; the
     /// lockstep table's cost per tick against the number of vehicles is drawn
     /// to OUT/scaling.png.
@@ -122,6 +126,9 @@ pub fn run(a: Args) -> Result<()> {
     if a.floor_ticks > 0 {
         floor_table(&mut rows, a.floor_ticks)?;
     }
+    if a.record_episodes > 0 {
+        record_table(&a, planner, &policies)?;
+    }
     let png = a.out.join("scaling.png");
     scaling_plot(&rows, &png)?;
     println!("\nwrote {}", png.display());
@@ -150,6 +157,65 @@ pub fn run(a: Args) -> Result<()> {
             m(|r| r.tick_jitter_ms_p99),
             m(|r| r.frame_delay_error_ms_p99),
             m(|r| r.frames as f64),
+        );
+    }
+    Ok(())
+}
+
+/// Ticks/s with and without `--record`, in process and over Zenoh in
+/// lockstep, episode by episode alternating (so drift in the machine's load
+/// hits both alike), and the recordings' size.
+fn record_table(
+    a: &Args,
+    planner: hhma_agents::planner::PlannerKind,
+    policies: &hhma_agents::policy::PolicyFiles,
+) -> Result<()> {
+    println!();
+    println!("| scenario | ticks/episode | in process (median ticks/s) | recording | ratio | lockstep over Zenoh (median ticks/s) | recording | ratio | recording per episode (kB) | bytes per tick |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for cfg in &a.configs {
+        let sc = scenario(cfg, a.max_time)?;
+        let mut rates: [Vec<f64>; 4] = Default::default();
+        let (mut ticks, mut bytes) = (Vec::new(), Vec::new());
+        for k in 0..a.record_episodes {
+            let file = a.out.join(format!("record-{k}.mcap"));
+            for record in [None, Some(file.as_path())] {
+                let plan = RunPlan {
+                    scenario: &sc,
+                    planner,
+                    policies,
+                    seed: a.seed + k,
+                    episodes: 1,
+                    clock: ClockMode::Lockstep,
+                    speed: 1.0,
+                    tick_timeout: 10.0,
+                    out: &a.out,
+                    verbose: false,
+                    record,
+                };
+                let i = launch::in_process(&plan).with_context(|| cfg.display().to_string())?;
+                let z = launch::zenoh(&plan).with_context(|| cfg.display().to_string())?;
+                if !z.died.is_empty() {
+                    anyhow::bail!("{}", z.died.join("; "));
+                }
+                let r = usize::from(record.is_some());
+                rates[r].extend(i.episodes.iter().map(|e| e.ticks_per_s));
+                rates[2 + r].extend(z.episodes.iter().map(|e| e.ticks_per_s));
+                if let (Some(s), Some(e)) = (&i.recording, i.episodes.first()) {
+                    bytes.push(s.bytes as f64);
+                    ticks.push(e.result.ticks as f64);
+                }
+            }
+        }
+        let [i0, i1, z0, z1] = rates.map(median);
+        let per_tick = median(bytes.iter().zip(&ticks).map(|(b, t)| b / t).collect());
+        println!(
+            "| {} | {:.0} | {i0:.0} | {i1:.0} | {:.2} | {z0:.0} | {z1:.0} | {:.2} | {:.0} | {per_tick:.0} |",
+            cfg.display(),
+            median(ticks.clone()),
+            i1 / i0,
+            z1 / z0,
+            median(bytes.clone()) / 1e3,
         );
     }
     Ok(())

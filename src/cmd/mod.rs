@@ -6,6 +6,7 @@ pub mod eval;
 pub mod hcc;
 pub mod inspect;
 pub mod policy;
+pub mod record;
 pub mod run;
 pub mod sweep;
 pub mod train;

@@ -1,0 +1,106 @@
+//! `hhma record`: a recording made from outside, as a second machine would
+//! make it — a Zenoh client that subscribes to `hhma/<run>/**` and writes
+//! every message it hears to the MCAP file's `/wire` channel
+//! (docs/architecture.md#recording). It sees only the wire, not the sim's
+//! ocean, so the state, scene and frame channels are the sim's own
+//! `--record`'s. Each message is stamped with its envelope's tick (× dt);
+//! one without an envelope (hello, welcome, liveliness) with the last tick
+//! heard. It stops when the sim's liveliness token goes away after it was
+//! seen, or on SIGINT/SIGTERM. What the vehicles send the sim reaches it
+//! through the sim's router, best effort: the last tick's may be missing.
+
+use crate::inbox::{self, Incoming};
+use crate::session::{self, ZenohArgs};
+use crate::signal;
+use crate::usage;
+use anyhow::Result;
+use hhma_links::{wire, Key, Run};
+use hhma_record::Recorder;
+use hhma_sim::config::Scenario;
+use std::path::PathBuf;
+use zenoh::config::WhatAmI;
+
+#[derive(Debug, clap::Args)]
+pub struct RecordArgs {
+    #[arg(long, default_value = "hhma")]
+    pub run: String,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+    /// The run's scenario: its dt stamps the messages, its `[geo]` goes in
+    /// the file's metadata.
+    #[arg(long, default_value = "configs/paper.toml")]
+    pub config: PathBuf,
+    /// The MCAP file to write (replaced).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub out: PathBuf,
+}
+
+pub async fn run(args: RecordArgs) -> Result<()> {
+    let sc = Scenario::from_file(&args.config).map_err(usage)?;
+    let run = Run::new(args.run.clone()).map_err(usage)?;
+    let recorder = Recorder::create(&args.out, &sc).map_err(usage)?;
+    let mut stop = signal::stop_on_signals()?;
+    let cfg = session::config(&args.zenoh, WhatAmI::Client, None)?;
+    let session = tokio::select! {
+        s = session::open(cfg, "hhma record") => s?,
+        _ = signal::stopped(&mut stop) => return finish(recorder, &args),
+    };
+    let (tx, mut rx) = inbox::Inbox::new();
+    let sim_alive = Key::SimAlive.to_keyexpr(&run);
+    let _subs = [
+        inbox::subscribe(&session, &run.all(), tx.clone()).await?,
+        inbox::liveliness(&session, &sim_alive, tx.clone()).await?,
+    ];
+    // Once subscribed: a script may start the run's processes now.
+    println!("recording {} to {}", run.all(), args.out.display());
+    let mut tap = recorder.tap();
+    let (dt, mut time, mut seen) = (sc.mission.dt, 0.0, false);
+    loop {
+        let m = tokio::select! {
+            m = rx.recv() => m,
+            _ = signal::stopped(&mut stop) => None,
+        };
+        match m {
+            Some(Incoming::Sample {
+                key,
+                payload,
+                attachment,
+            }) => {
+                if let Ok(env) = wire::decode(&payload) {
+                    time = env.tick as f64 * dt;
+                }
+                tap.wire(time, &key, &payload, attachment.as_deref().unwrap_or(&[]));
+            }
+            Some(Incoming::Liveliness { alive, .. }) => {
+                if alive {
+                    seen = true;
+                } else if seen {
+                    break;
+                }
+            }
+            None => break,
+        }
+    }
+    drop(tap);
+    let shed = tx.take_shed();
+    session
+        .close()
+        .await
+        .map_err(|e| anyhow::anyhow!("closing the Zenoh session: {e}"))?;
+    if shed > 0 {
+        tracing::warn!("{shed} messages shed: the recorder's inbox was full");
+    }
+    finish(recorder, &args)
+}
+
+fn finish(recorder: Recorder, args: &RecordArgs) -> Result<()> {
+    let s = recorder.finish()?;
+    println!(
+        "recorded {}: {} messages, {} bytes, {} dropped (writer queue full)",
+        args.out.display(),
+        s.messages,
+        s.bytes,
+        s.dropped
+    );
+    Ok(())
+}
