@@ -4,7 +4,7 @@
 use anyhow::Result;
 use hhma_agents::mission::{EpisodeResult, EpisodeSpec, Mission};
 use hhma_node::usage;
-use hhma_record::{RecordStats, Recorder};
+use hhma_record::{RecordStats, Recorder, WhenFull};
 use std::path::Path;
 
 /// Runs `spec`'s episode, recording it to `file` when given. The file is
@@ -22,7 +22,7 @@ pub fn episode(
         .transpose()?;
     let mut m = Mission::from_spec(spec).map_err(|e| anyhow::anyhow!("seed {}: {e}", spec.seed))?;
     if let Some(r) = &recorder {
-        m.set_tap(r.tap());
+        m.set_tap(r.tap(WhenFull::Wait));
     }
     while m.step() {}
     let result = m.finish();

@@ -53,7 +53,7 @@ pub async fn run(args: RecordArgs) -> Result<()> {
     ];
     // Once subscribed: a script may start the run's processes now.
     println!("recording {} to {}", run.all(), args.out.display());
-    let mut tap = recorder.tap();
+    let mut tap = recorder.tap(hhma_record::WhenFull::Drop);
     let (dt, mut time, mut seen) = (sc.mission.dt, 0.0, false);
     loop {
         let m = tokio::select! {

@@ -368,7 +368,7 @@ pub async fn run(args: SimArgs) -> Result<()> {
     let run = cfg.run.clone();
     let mut core = SimCore::new(cfg, Instant::now());
     if let Some(r) = &recorder {
-        core.set_tap(r.tap());
+        core.set_tap(r.tap(hhma_record::WhenFull::Drop));
     }
     let (mut shell, endpoint) = Shell::open(&args, &run, core.vehicles()).await?;
     out(&SimLine::Ready {

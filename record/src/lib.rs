@@ -3,12 +3,12 @@
 //! [`convert`] turns what an [`Ocean`](hhma_agents::mission::Ocean) saw —
 //! every tick's state, each frame's fate, the wire traffic — into Foxglove
 //! messages, with no IO; [`writer`] runs it on its own thread behind a bounded
-//! queue, so recording never blocks the mission loop (what does not fit is
-//! counted, not waited for). The in-process loop and the Zenoh sim hand it the
+//! queue. The Zenoh sim's tap never blocks its lockstep path (what does not
+//! fit is counted); the in-process loop's waits, so its recording is whole. The in-process loop and the Zenoh sim hand it the
 //! same [`Tap`](hhma_agents::tap::Tap) calls, so both record the same channels.
 
 pub mod convert;
 pub mod messages;
 pub mod writer;
 
-pub use writer::{RecordError, RecordStats, Recorder};
+pub use writer::{RecordError, RecordStats, Recorder, WhenFull};

@@ -115,10 +115,11 @@ impl Recorder {
     }
 
     /// A tap for one episode's ocean (the recording holds one episode).
-    pub fn tap(&self) -> Box<dyn Tap> {
+    pub fn tap(&self, full: WhenFull) -> Box<dyn Tap> {
         Box::new(QueueTap {
             tx: self.tx.clone(),
             dropped: self.dropped.clone(),
+            full,
         })
     }
 
@@ -155,20 +156,36 @@ impl Recorder {
     }
 }
 
+/// What a tap does when the writer's queue is full.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WhenFull {
+    /// Drop the event and count it: the Zenoh sim, whose lockstep path other
+    /// processes wait on, never waits on the disk.
+    Drop,
+    /// Wait for room: the in-process loop, which nobody else waits on, runs
+    /// at the writer's pace and records everything.
+    Wait,
+}
+
 /// The mission loop's end: copies what it is shown into owned [`Event`]s and
-/// offers them to the queue, counting (never waiting on) what does not fit.
+/// hands them to the queue, counting what does not get in.
 struct QueueTap {
     tx: SyncSender<Event>,
     dropped: Arc<AtomicU64>,
+    full: WhenFull,
 }
 
 impl QueueTap {
     fn send(&self, event: Event) {
-        match self.tx.try_send(event) {
-            Ok(()) => {}
-            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
-                self.dropped.fetch_add(1, Ordering::Relaxed);
-            }
+        let sent = match self.full {
+            WhenFull::Drop => match self.tx.try_send(event) {
+                Ok(()) => true,
+                Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => false,
+            },
+            WhenFull::Wait => self.tx.send(event).is_ok(),
+        };
+        if !sent {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
         }
     }
 }
