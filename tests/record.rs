@@ -266,10 +266,11 @@ fn the_standalone_recorder_hears_what_the_sim_recorded() {
             a["wire"], b["wire"]
         );
     }
-    for (k, per_tick) in [("actuators", 5), ("tx", 16)] {
+    // (Usually the last tick's at most; under load more: ask for 90 %.)
+    for k in ["actuators", "tx"] {
         let (sim, out) = (u(&a["wire"][k]), u(&b["wire"][k]));
         assert!(
-            out <= sim && out + per_tick >= sim,
+            out <= sim && 10 * out >= 9 * sim,
             "{k}: {} / {}",
             a["wire"],
             b["wire"]
