@@ -93,7 +93,9 @@ pub struct SearchRewards {
     pub e2t_max: f64,
     /// Divisor of the distances in Eq. 15b/c (m).
     pub distance_scale: f64,
-    /// Cap on each pair distance of Eq. 15c (m); infinite = as printed.
+    /// Cap on each pair distance of Eq. 15c (m); infinite = as printed
+    /// (JSON has no infinity: checkpoints and cards write it as `null`).
+    #[serde(deserialize_with = "null_is_infinite")]
     pub spread_cap: f64,
     /// R3^P of Eq. 15d.
     pub planning_terminal: f64,
@@ -109,6 +111,12 @@ pub struct SearchRewards {
     /// times the fraction of the region's cells that entered a sonar sector
     /// for the first time this episode.
     pub coverage_bonus: f64,
+}
+
+/// A number, or `null` for infinity: serde_json writes a non-finite float as
+/// `null`, so without this a run whose cap is infinite could not be resumed.
+fn null_is_infinite<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
 }
 
 /// One MPRL run's settings.
@@ -217,5 +225,24 @@ impl SearchTrainConfig {
             clone_lr: 1e-3,
             random_initial_estimate: preset == Preset::Paper,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn both_presets_survive_a_json_round_trip_as_checkpoints_store_them() {
+        for preset in [Preset::Paper, Preset::Default] {
+            let cfg = SearchTrainConfig::preset(preset);
+            let json = serde_json::to_string(&cfg).unwrap();
+            let back: SearchTrainConfig = serde_json::from_str(&json).unwrap();
+            assert_eq!(back, cfg, "{preset:?}: {json}");
+        }
+        assert!(SearchTrainConfig::preset(Preset::Paper)
+            .rewards
+            .spread_cap
+            .is_infinite());
     }
 }
