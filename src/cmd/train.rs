@@ -54,9 +54,10 @@ pub struct Args {
     /// lossy, harsh, physical) or a TOML file (search only).
     #[arg(long)]
     links: Option<String>,
-    /// π^M the search runs with (search only).
-    #[arg(long, default_value = "models/moving.onnx")]
-    moving_policy: PathBuf,
+    /// π^M the search runs with (search only; default: the preset's or the
+    /// file's — models/moving.onnx, models/paper/moving.onnx for `paper`).
+    #[arg(long)]
+    moving_policy: Option<PathBuf>,
     /// Ticks of cloning the `homing` rules before MPRL (search only; default:
     /// the preset's — 500 000 for `default`, 0 for `paper`).
     #[arg(long)]
@@ -139,7 +140,9 @@ pub fn run(a: Args) -> Result<()> {
             cfg.total_steps = a.steps.unwrap_or(cfg.total_steps);
             cfg.ppo.n_envs = a.envs.unwrap_or(cfg.ppo.n_envs);
             cfg.eval_episodes = a.eval_episodes.unwrap_or(cfg.eval_episodes);
-            cfg.moving_policy = a.moving_policy.clone();
+            if let Some(p) = &a.moving_policy {
+                cfg.moving_policy = p.clone();
+            }
             cfg.clone_steps = a.clone_steps.unwrap_or(cfg.clone_steps);
             let rep = search::train(&sc, &cfg, &opts, &mut search::progress_bar(cfg.total_steps))?;
             println!(
