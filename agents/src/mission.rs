@@ -11,6 +11,7 @@
 //! bookkeeping) is [`Ocean`], shared with the Zenoh sim node, so the distributed
 //! rehearsal runs the very same code and reproduces this loop bit for bit.
 
+use crate::actor::Actor;
 use crate::computer::VehicleComputer;
 use crate::control::{GeometricController, MovingController, PolicyController};
 use crate::outbox::link_between;
@@ -22,7 +23,7 @@ use crate::usv::UsvComputer;
 use crate::uuv::UuvComputer;
 use hhma_links::emulator::Fate;
 use hhma_links::emulator::LinkReport;
-use hhma_links::msg::LinkMsg;
+use hhma_links::msg::{Actuators, LinkMsg};
 use hhma_links::wire;
 use hhma_links::{Frame, FrameEmulator, Key, Link, Run, VehicleId};
 use hhma_sim::config::Scenario;
@@ -457,9 +458,9 @@ impl Mission {
     }
 
     /// Hands what this episode sees to `tap` ([`Ocean::set_tap`]), and what
-    /// would cross the wire between processes: every vehicle's sensors and
-    /// each frame as sent (`tx`) and as delivered (`rx`), under the keys of
-    /// the run named `in-process`.
+    /// would cross the wire between processes: every vehicle's sensors, each
+    /// frame as sent (`tx`) and as delivered (`rx`), and every vehicle's
+    /// actuators, under the keys of the run named `in-process`.
     pub fn set_tap(&mut self, tap: Box<dyn Tap>) {
         self.ocean.set_tap(tap);
     }
@@ -509,16 +510,29 @@ impl Mission {
             let out = c
                 .step(tick, &sensors, &msgs)
                 .expect("each vehicle's sensors are of its own kind");
+            let fallbacks = c.fallbacks();
             if let (VehicleId::Usv { f }, Some(e)) = (id, c.estimate()) {
                 self.estimates[f as usize].push(e);
             }
+            let mut sent = 0;
             for o in out.frames {
                 let payload = wire::encode_link(tick, id, &o.msg);
                 if let (Some(tap), Some(link)) = (self.ocean.tap(), link_between(id, o.dst)) {
                     let key = Key::LinkTx { link, src: id }.to_keyexpr(&in_process_run());
                     tap.wire(now, &key, &payload, &[]);
+                    sent += 1;
                 }
                 self.ocean.submit(id, o.dst, o.msg, payload);
+            }
+            if let Some(tap) = self.ocean.tap() {
+                let a = Actuators {
+                    tick,
+                    frames_sent: sent,
+                    command: out.command,
+                    policy_fallbacks: fallbacks,
+                };
+                let key = Key::Actuators(id).to_keyexpr(&in_process_run());
+                tap.wire(now, &key, &wire::encode_actuators(id, a), &[]);
             }
             commands.insert(id, out.command);
         }
@@ -585,15 +599,19 @@ pub fn uuv_controller(
     if policies.moving.is_none() {
         return Ok(None);
     }
+    let policy = policies.load(Role::Moving)?;
+    Ok(Some(moving_controller(sc, Box::new(policy))))
+}
+
+/// π^M as `actor` driving one UUV of `sc`, braking to rest on a refused
+/// action: what [`uuv_controller`] builds around a policy file, open to any
+/// actor (`hhma replay --policy` puts a shadowing one in).
+pub fn moving_controller(sc: &Scenario, actor: Box<dyn Actor>) -> Box<dyn MovingController> {
     let brake = GeometricController {
         limits: sc.uuv.clone(),
         dt: sc.mission.dt,
     };
-    let policy = policies.load(Role::Moving)?;
-    Ok(Some(Box::new(PolicyController::new(
-        Box::new(policy),
-        brake,
-    ))))
+    Box::new(PolicyController::new(actor, brake))
 }
 
 /// Runs one episode to success or the time limit.

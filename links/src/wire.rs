@@ -74,6 +74,16 @@ pub fn encode_link(tick: u64, sender: VehicleId, msg: &LinkMsg) -> Vec<u8> {
     })
 }
 
+/// Encodes `sender`'s actuators for the tick they carry: what an agent
+/// publishes on its actuators key.
+pub fn encode_actuators(sender: VehicleId, a: Actuators) -> Vec<u8> {
+    encode(&Envelope {
+        tick: a.tick,
+        sender,
+        body: Body::Actuators(a),
+    })
+}
+
 /// Decodes an envelope, checking magic, version and that nothing trails the body.
 pub fn decode(bytes: &[u8]) -> Result<Envelope, DecodeError> {
     let (header, payload) = bytes

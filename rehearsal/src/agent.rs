@@ -557,16 +557,15 @@ impl AgentCore {
         }
         self.transmits.push_back(Transmit {
             key: Key::Actuators(id),
-            payload: wire::encode(&Envelope {
-                tick: t,
-                sender: id,
-                body: Body::Actuators(Actuators {
+            payload: wire::encode_actuators(
+                id,
+                Actuators {
                     tick: t,
                     frames_sent: sent,
                     command: outbox.command,
                     policy_fallbacks: self.computer.fallbacks(),
-                }),
-            }),
+                },
+            ),
             attachment: tags::encode(&ActuatorsTag {
                 agent: self.cfg.agent,
             }),
