@@ -4,7 +4,7 @@
 use anyhow::Result;
 use hhma_agents::mission::{EpisodeResult, EpisodeSpec, Mission};
 use hhma_node::usage;
-use hhma_record::{RecordStats, Recorder, WhenFull};
+use hhma_record::{RecordStats, Recorder, RunInfo, WhenFull};
 use std::path::Path;
 
 /// Runs `spec`'s episode, recording it to `file` when given. The file is
@@ -18,7 +18,7 @@ pub fn episode(
     file: Option<&Path>,
 ) -> Result<(EpisodeResult, Option<RecordStats>)> {
     let recorder = file
-        .map(|f| Recorder::create(f, spec.scenario).map_err(usage))
+        .map(|f| Recorder::create(f, &run_info(spec)).map_err(usage))
         .transpose()?;
     let mut m = Mission::from_spec(spec).map_err(|e| anyhow::anyhow!("seed {}: {e}", spec.seed))?;
     if let Some(r) = &recorder {
@@ -28,6 +28,17 @@ pub fn episode(
     let result = m.finish();
     let stats = recorder.map(Recorder::finish).transpose()?;
     Ok((result, stats))
+}
+
+/// What `spec`'s recording says it was run from: all of it, so `hhma replay
+/// --check` can run it again.
+pub fn run_info(spec: &EpisodeSpec) -> RunInfo {
+    RunInfo {
+        seed: Some(spec.seed),
+        planner: Some(spec.planner.name().to_string()),
+        policies: RunInfo::policies_of(spec.policies, spec.planner.needs_policies()),
+        ..RunInfo::scenario(spec.scenario)
+    }
 }
 
 /// One line saying what a recording holds and lost.

@@ -15,7 +15,7 @@ use crate::signal;
 use crate::usage;
 use anyhow::Result;
 use hhma_links::{wire, Key, Run};
-use hhma_record::Recorder;
+use hhma_record::{Recorder, RunInfo};
 use hhma_sim::config::Scenario;
 use std::path::PathBuf;
 use zenoh::config::WhatAmI;
@@ -38,7 +38,7 @@ pub struct RecordArgs {
 pub async fn run(args: RecordArgs) -> Result<()> {
     let sc = Scenario::from_file(&args.config).map_err(usage)?;
     let run = Run::new(args.run.clone()).map_err(usage)?;
-    let recorder = Recorder::create(&args.out, &sc).map_err(usage)?;
+    let recorder = Recorder::create(&args.out, &RunInfo::scenario(&sc)).map_err(usage)?;
     let mut stop = signal::stop_on_signals()?;
     let cfg = session::config(&args.zenoh, WhatAmI::Client, None)?;
     let session = tokio::select! {

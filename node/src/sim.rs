@@ -362,7 +362,15 @@ pub async fn run(args: SimArgs) -> Result<()> {
         Some(_) if cfg.episodes > 1 => {
             return Err(usage("--record records one episode: drop --episodes"))
         }
-        Some(file) => Some(hhma_record::Recorder::create(file, &cfg.scenario).map_err(usage)?),
+        Some(file) => {
+            // The agents load the policies: the sim can name only the run.
+            let info = hhma_record::RunInfo {
+                seed: Some(cfg.first_seed),
+                planner: Some(cfg.planner.name().to_string()),
+                ..hhma_record::RunInfo::scenario(&cfg.scenario)
+            };
+            Some(hhma_record::Recorder::create(file, &info).map_err(usage)?)
+        }
         None => None,
     };
     let run = cfg.run.clone();

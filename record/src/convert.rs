@@ -103,6 +103,12 @@ fn json(topic: &str, time: u64, value: &impl serde::Serialize) -> Message {
     }
 }
 
+/// A yaw in the scenario's frame (counter-clockwise from east) as the
+/// compass heading `LocationFix` wants (clockwise from north), in [0, 2π).
+fn compass(yaw: f64) -> f64 {
+    (std::f64::consts::FRAC_PI_2 - yaw).rem_euclid(std::f64::consts::TAU)
+}
+
 /// Turns [`Event`]s into [`Message`]s, keeping what the scene shows between
 /// frames: each formation's latest estimated globe and each UUV's MTPs.
 pub struct Converter {
@@ -311,8 +317,8 @@ impl Converter {
                 nanos(time),
                 &WireMessage {
                     key,
-                    payload,
-                    attachment,
+                    payload: payload.into(),
+                    attachment: attachment.into(),
                 },
             )),
             Event::Finished(result) => out.push(json("/episode", self.last_time, &*result)),
@@ -419,7 +425,7 @@ impl Converter {
                     latitude,
                     longitude,
                     altitude: p[2],
-                    heading: Some(*yaw),
+                    heading: Some(compass(*yaw)),
                     ..Default::default()
                 },
             ));
@@ -560,6 +566,26 @@ mod tests {
                 assert!((dir[k] / n - bow[k]).abs() < 1e-9, "{yaw} {pitch}: {dir:?}");
             }
         }
+    }
+
+    /// East is a compass heading of 90°, north 0°, and a yaw past ±π
+    /// still lands in [0, 2π).
+    #[test]
+    fn compass_heading_is_clockwise_from_north() {
+        use std::f64::consts::{FRAC_PI_2, PI};
+        for (yaw, heading) in [
+            (0.0, FRAC_PI_2),
+            (FRAC_PI_2, 0.0),
+            (PI, 3.0 * FRAC_PI_2),
+            (-FRAC_PI_2, PI),
+        ] {
+            assert!(
+                (compass(yaw) - heading).abs() < 1e-12,
+                "{yaw}: {}",
+                compass(yaw)
+            );
+        }
+        assert!((0.0..std::f64::consts::TAU).contains(&compass(7.0)));
     }
 
     /// A local offset lands that far from the origin on the globe

@@ -9,6 +9,10 @@
 
 pub mod convert;
 pub mod messages;
+pub mod read;
+pub mod run_info;
 pub mod writer;
 
+pub use read::{ReadError, Recording, WireRecord};
+pub use run_info::{PolicyRef, RunInfo};
 pub use writer::{RecordError, RecordStats, Recorder, WhenFull};

@@ -4,11 +4,12 @@
 //! numbers follow the field order, so reorder nothing without bumping
 //! [`FORMAT`].
 
+use foxglove::bytes::Bytes;
 use foxglove::Encode;
 
 /// `hhma.format` in every recording's header metadata: bumped when a
 /// channel's meaning or a message's fields change.
-pub const FORMAT: &str = "1";
+pub const FORMAT: &str = "2";
 
 /// One message as it crossed the wire between processes: the record of
 /// truth, enough to re-drive an agent.
@@ -16,10 +17,12 @@ pub const FORMAT: &str = "1";
 pub struct WireMessage {
     /// Full Zenoh key (`hhma/<run>/...`).
     pub key: String,
-    /// The envelope (`b"HM"`, version, postcard), as sent.
-    pub payload: Vec<u8>,
+    /// The envelope (`b"HM"`, version, postcard), as sent. `Bytes`, not
+    /// `Vec<u8>`: the derive writes a `Vec<u8>` as a repeated integer, a tag
+    /// and a varint per byte; `Bytes` is one protobuf `bytes` field.
+    pub payload: Bytes,
     /// The Zenoh attachment (postcard tag); empty in process.
-    pub attachment: Vec<u8>,
+    pub attachment: Bytes,
 }
 
 /// One link frame whose fate the emulator decided.

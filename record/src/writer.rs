@@ -6,10 +6,9 @@
 //! reads up to its last closed chunk (docs/architecture.md#recording).
 
 use crate::convert::{Converter, Event, Message};
-use crate::messages::FORMAT;
+use crate::run_info::{RunInfo, METADATA};
 use hhma_agents::mission::EpisodeResult;
 use hhma_agents::tap::{FrameFate, Tap};
-use hhma_sim::config::Scenario;
 use hhma_sim::world::{Sensing, Snapshot};
 use mcap::records::MessageHeader;
 use std::collections::{BTreeMap, HashMap};
@@ -64,12 +63,13 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// Creates `file` (replacing it) and starts its writer thread, so an
-    /// unwritable path fails here, before any episode runs.
+    /// Creates `file` (replacing it), writes what the run is made of
+    /// (`info`, the `hhma` metadata record) and starts its writer thread, so
+    /// an unwritable path fails here, before any episode runs.
     ///
     /// # Errors
     /// The file cannot be created or its header written.
-    pub fn create(file: &Path, sc: &Scenario) -> Result<Recorder, RecordError> {
+    pub fn create(file: &Path, info: &RunInfo) -> Result<Recorder, RecordError> {
         let create = |source| RecordError::Create {
             file: file.into(),
             source,
@@ -85,14 +85,9 @@ impl Recorder {
                 file: file.into(),
                 message: e.to_string(),
             })?;
-        let meta = BTreeMap::from([
-            ("format".to_string(), FORMAT.to_string()),
-            ("geo.latitude".to_string(), sc.geo.latitude.to_string()),
-            ("geo.longitude".to_string(), sc.geo.longitude.to_string()),
-        ]);
         let header = mcap::records::Metadata {
-            name: "hhma".into(),
-            metadata: meta,
+            name: METADATA.into(),
+            metadata: info.to_metadata(),
         };
         writer
             .write_metadata(&header)
@@ -101,7 +96,7 @@ impl Recorder {
                 message: e.to_string(),
             })?;
         let (tx, rx) = mpsc::sync_channel(QUEUE);
-        let conv = Converter::new(sc);
+        let conv = Converter::new(&info.scenario);
         let thread = std::thread::Builder::new()
             .name("hhma-record".into())
             .spawn(move || write(writer, conv, rx))
