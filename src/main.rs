@@ -8,6 +8,7 @@ mod launch;
 mod paper;
 mod plot;
 mod recording;
+mod replay;
 mod stats;
 
 use clap::{Parser, Subcommand};
@@ -45,6 +46,10 @@ enum Cmd {
     /// Record a run from outside: every message on `hhma/<run>/**` to an MCAP
     /// file, as a second machine would (`--record` on run/episode records more).
     Record(cmd::record::Args),
+    /// Replay a recording: re-publish it on Zenoh, `--check` it runs the
+    /// same episode again, or `--policy ROLE=FILE` compare another policy
+    /// on one vehicle's recorded inputs.
+    Replay(cmd::replay::Args),
     /// Check ONNX policy files against their contract and run them on both backends.
     Inspect(cmd::inspect::Args),
     /// Policy files from elsewhere: `adopt` makes a PyTorch export a contract file.
@@ -67,6 +72,7 @@ fn main() -> ExitCode {
         Cmd::Bench(a) => cmd::bench::run(a),
         Cmd::Hcc(a) => cmd::hcc::run(a),
         Cmd::Record(a) => cmd::record::run(a),
+        Cmd::Replay(a) => cmd::replay::run(a),
         Cmd::Inspect(a) => cmd::inspect::run(a),
         Cmd::Policy(a) => cmd::policy::run(a),
         Cmd::Train(a) => cmd::train::run(a),

@@ -28,6 +28,7 @@ pub mod hcc;
 pub mod inbox;
 pub mod policies;
 pub mod recorder;
+pub mod replay;
 pub mod session;
 pub mod signal;
 pub mod sim;

@@ -7,6 +7,7 @@ pub mod hcc;
 pub mod inspect;
 pub mod policy;
 pub mod record;
+pub mod replay;
 pub mod run;
 pub mod sweep;
 pub mod train;
