@@ -365,3 +365,50 @@ fn republishing_hands_an_outside_recorder_every_wire_message() {
         stderr(&o)
     );
 }
+
+/// `hhma eval --record DIR` writes one replayable file per episode, each of
+/// its planner's scenario under the protocol (the paper's here).
+#[test]
+fn eval_records_one_replayable_file_per_episode() {
+    let dir = scratch("eval");
+    let (rec, out) = (dir.join("rec"), dir.join("out"));
+    let o = hhma(&[
+        "eval",
+        "--planner",
+        "rl,parallel",
+        "--episodes",
+        "2",
+        "--seed",
+        "11",
+        "--protocol",
+        "paper",
+        "--record",
+        rec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut files: Vec<String> = std::fs::read_dir(&rec)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort();
+    assert_eq!(
+        files,
+        [
+            "parallel-11.mcap",
+            "parallel-12.mcap",
+            "rl-11.mcap",
+            "rl-12.mcap"
+        ]
+    );
+    for f in &files {
+        let o = hhma(&["replay", rec.join(f).to_str().unwrap(), "--check"]);
+        assert!(
+            stdout(&o).contains("check: same episode"),
+            "{f}: {}{}",
+            stdout(&o),
+            stderr(&o)
+        );
+    }
+}

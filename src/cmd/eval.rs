@@ -3,11 +3,12 @@
 
 use crate::args::{motion_name, EpisodeArgs};
 use crate::paper;
+use crate::recording;
 use crate::stats::{PlannerStats, PAPER_HORIZON_S};
 use anyhow::{Context, Result};
 use hhma_agents::mission::{run_episode, EpisodeResult, EpisodeSpec};
 use hhma_agents::planner::PlannerKind;
-use hhma_agents::policy::{PolicyError, PolicyFiles};
+use hhma_agents::policy::PolicyFiles;
 use hhma_sim::config::{Motion, Scenario};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -76,6 +77,11 @@ pub struct Args {
     /// Output directory for eval.csv and eval.json.
     #[arg(long, default_value = "out/eval")]
     out: PathBuf,
+    /// Record every episode to DIR/<planner>-<seed>.mcap: one file per
+    /// episode, each `hhma replay`-able on its own (a recording holds one
+    /// episode's run: its seed, planner and policies).
+    #[arg(long, value_name = "DIR")]
+    record: Option<PathBuf>,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -97,7 +103,12 @@ pub fn run(a: Args) -> Result<()> {
         pool.current_num_threads()
     );
     let started = std::time::Instant::now();
-    let results = pool.install(|| run_all(&sc, a.protocol, &planners, a.episodes, seed))?;
+    if let Some(dir) = &a.record {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| hhma_node::usage(format!("cannot create {}: {e}", dir.display())))?;
+    }
+    let record = a.record.as_deref();
+    let results = pool.install(|| run_all(&sc, a.protocol, &planners, a.episodes, seed, record))?;
     let stats = summarise(&planners, &results);
     let has = |k: PlannerKind| planners.iter().any(|(p, _)| *p == k);
     let reference = [PlannerKind::Rl, PlannerKind::Oracle]
@@ -120,15 +131,17 @@ pub fn run(a: Args) -> Result<()> {
 
 /// Every episode of every planner, in (planner, episode) order whatever the
 /// thread count — so the outputs are bit-identical across thread counts.
-/// An episode that cannot start (a policy file it needs) fails the whole run:
-/// no episode is silently dropped.
+/// An episode that cannot start (a policy file it needs) or whose recording
+/// (into `record`, when given) fails fails the whole run: no episode is
+/// silently dropped.
 pub fn run_all(
     sc: &Scenario,
     protocol: Protocol,
     planners: &[(PlannerKind, PolicyFiles)],
     episodes: u64,
     seed: u64,
-) -> Result<Vec<EpisodeResult>, PolicyError> {
+    record: Option<&Path>,
+) -> Result<Vec<EpisodeResult>> {
     let scenarios: Vec<Scenario> = planners
         .iter()
         .map(|(p, _)| protocol.scenario(*p, sc))
@@ -149,13 +162,20 @@ pub fn run_all(
     let out = jobs
         .par_iter()
         .map(|&(&(planner, ref policies), scenario, seed)| {
-            let r = run_episode(&EpisodeSpec {
+            let spec = EpisodeSpec {
                 scenario,
                 planner,
                 policies,
                 seed,
                 record: false,
-            });
+            };
+            let r = match record {
+                None => run_episode(&spec).map_err(anyhow::Error::from),
+                Some(dir) => {
+                    let file = dir.join(format!("{planner}-{seed}.mcap"));
+                    recording::episode(&spec, Some(&file)).map(|(r, _)| r)
+                }
+            };
             bar.inc(1);
             r
         })

@@ -196,7 +196,7 @@ fn cells(
             .map(|(&i, a)| format!("{} = {}", a.key, a.label(i)))
             .collect();
         eprintln!("{} ({}/{})", at.join(", "), n + 1, points.len());
-        let results = run_all(s, Protocol::Scenario, planners, episodes, seed)?;
+        let results = run_all(s, Protocol::Scenario, planners, episodes, seed, None)?;
         for (planner, _) in planners {
             let eps: Vec<&EpisodeResult> = results
                 .iter()
