@@ -171,11 +171,12 @@ fn record_table(
     policies: &hhma_agents::policy::PolicyFiles,
 ) -> Result<()> {
     println!();
-    println!("| scenario | ticks/episode | in process (median ticks/s) | recording | ratio | lockstep over Zenoh (median ticks/s) | recording | ratio | recording per episode (kB) | bytes per tick |");
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("| scenario | ticks/episode | in process (median ticks/s) | recording | ratio | lockstep over Zenoh (median ticks/s) | recording | ratio | recording per episode (kB) | bytes per tick | replay --check (ticks/s) | ratio to in process |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for cfg in &a.configs {
         let sc = scenario(cfg, a.max_time)?;
         let mut rates: [Vec<f64>; 4] = Default::default();
+        let mut replays = Vec::new();
         let (mut ticks, mut bytes) = (Vec::new(), Vec::new());
         for k in 0..a.record_episodes {
             let file = a.out.join(format!("record-{k}.mcap"));
@@ -201,24 +202,38 @@ fn record_table(
                 let r = usize::from(record.is_some());
                 rates[r].extend(i.episodes.iter().map(|e| e.ticks_per_s));
                 rates[2 + r].extend(z.episodes.iter().map(|e| e.ticks_per_s));
-                if let (Some(s), Some(e)) = (&i.recording, i.episodes.first()) {
+                if let (Some(s), Some(e), Some(f)) = (&i.recording, i.episodes.first(), record) {
                     bytes.push(s.bytes as f64);
                     ticks.push(e.result.ticks as f64);
+                    replays.push(replay_rate(f)?);
                 }
             }
         }
         let [i0, i1, z0, z1] = rates.map(median);
         let per_tick = median(bytes.iter().zip(&ticks).map(|(b, t)| b / t).collect());
+        let replay = median(replays);
         println!(
-            "| {} | {:.0} | {i0:.0} | {i1:.0} | {:.2} | {z0:.0} | {z1:.0} | {:.2} | {:.0} | {per_tick:.0} |",
+            "| {} | {:.0} | {i0:.0} | {i1:.0} | {:.2} | {z0:.0} | {z1:.0} | {:.2} | {:.0} | {per_tick:.0} | {replay:.0} | {:.2} |",
             cfg.display(),
             median(ticks.clone()),
             i1 / i0,
             z1 / z0,
             median(bytes.clone()) / 1e3,
+            replay / i0,
         );
     }
     Ok(())
+}
+
+/// Ticks/s of `hhma replay --check` on `file`: reading the recording and
+/// running its episode again (policy loading included, as in the rates it
+/// is compared with), refusing a check that fails.
+fn replay_rate(file: &Path) -> Result<f64> {
+    let start = std::time::Instant::now();
+    let rec = hhma_record::Recording::open(file)?;
+    let r = crate::replay::check::rerun(&rec)?;
+    anyhow::ensure!(r.same, "{}: replay --check ran another episode", file.display());
+    Ok(r.again.ticks as f64 / start.elapsed().as_secs_f64())
 }
 
 /// Zenoh's floor for each lockstep row's vehicle count ([`hhma_node::floor`]), and the
