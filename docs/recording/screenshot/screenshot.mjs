@@ -3,7 +3,7 @@
 //
 //   node screenshot.mjs FILE.mcap OUT.png [--layout layout.json] [--seek SECONDS]
 //                       [--size 1600x900] [--settle SECONDS] [--timeout SECONDS]
-//                       [--chromium /usr/bin/chromium]
+//                       [--no-sidebar] [--chromium /usr/bin/chromium]
 //
 // The viewer is the Foxglove Studio 1.48.0 web app (MPL-2.0; the code base that
 // Lichtblick forked), from the prebuilt browser bundle that the npm package
@@ -30,13 +30,15 @@ function usage(msg) {
   if (msg) console.error("error: " + msg);
   console.error(
     "usage: node screenshot.mjs FILE.mcap OUT.png [--layout layout.json] [--seek SECONDS]\n" +
-      "                          [--size WxH] [--settle SECONDS] [--timeout SECONDS] [--chromium PATH]\n" +
+      "                          [--size WxH] [--settle SECONDS] [--timeout SECONDS] [--no-sidebar]\n" +
+      "                          [--chromium PATH]\n" +
       "  --seek    seconds after the recording's first message (default: its last message)\n" +
       "  --layout  Foxglove Studio layout JSON (default: layout.json beside this script)\n" +
       "  --size    viewport in CSS pixels (default 1600x900)\n" +
       "  --settle  seconds to wait at least once the app is up (default 6); then it waits\n" +
       "            until the page stops changing (3 equal screenshots 2 s apart)\n" +
-      "  --timeout seconds to wait at most for that (default 300); then it shoots anyway",
+      "  --timeout seconds to wait at most for that (default 300); then it shoots anyway\n" +
+      "  --no-sidebar  start with the app's left sidebar (Data source, topics) closed",
   );
   process.exit(2);
 }
@@ -50,6 +52,7 @@ function parseArgs(argv) {
     settle: 6,
     timeout: 300,
     chromium: process.env.CHROMIUM ?? "/usr/bin/chromium",
+    sidebar: true,
   };
   const pos = [];
   for (let i = 0; i < argv.length; i++) {
@@ -63,6 +66,7 @@ function parseArgs(argv) {
     else if (a === "--settle") opts.settle = Number(val());
     else if (a === "--timeout") opts.timeout = Number(val());
     else if (a === "--chromium") opts.chromium = val();
+    else if (a === "--no-sidebar") opts.sidebar = false;
     else if (a === "--size") {
       const m = /^(\d+)x(\d+)$/.exec(val());
       if (!m) usage("--size takes WxH, e.g. 1600x900");
@@ -268,6 +272,7 @@ async function main() {
   const origin = `http://127.0.0.1:${server.address().port}`;
   const fileUrl = `${origin}/data/${mcapName}`;
   const q = new URLSearchParams({ ds: "remote-file", "ds.url": fileUrl, layoutId: "hhma", time: rfc3339(seekNs) });
+  if (!opts.sidebar) q.set("sidebar", "closed"); // read by viewer/boot.js, not by the app
   const pageUrl = `${origin}/?${q}`;
   log(`serving on ${origin}; layout ${opts.layout}`);
   log(`opening ${pageUrl}`);
@@ -310,6 +315,8 @@ async function main() {
   }
   const blocked = new Set();
   const problems = [];
+  let page;
+  let done = false;
   try {
     await context.route("**/*", (route) => {
       const u = new URL(route.request().url());
@@ -317,7 +324,7 @@ async function main() {
       blocked.add(u.host || u.href.slice(0, 60));
       return route.abort("blockedbyclient");
     });
-    const page = context.pages()[0] ?? (await context.newPage());
+    page = context.pages()[0] ?? (await context.newPage());
     page.on("console", (m) => {
       const t = m.text();
       if (t.startsWith("[boot]")) log(`page: ${t}`);
@@ -332,9 +339,11 @@ async function main() {
     if (boot !== "rendered") throw new Error(`viewer did not boot: ${boot}`);
 
     // The data is loaded once the playback bar shows a time and the 3D panel has its canvas.
+    // The playback bar's clock is a text field (its value is not in innerText); the sidebar,
+    // when open, shows the start and end as plain text.
     await page.waitForFunction(() => {
       const canvas = document.querySelector("canvas");
-      const text = document.body.innerText;
+      const text = [document.body.innerText, ...[...document.querySelectorAll("input")].map((i) => i.value)].join("\n");
       return canvas !== null && /\d{4}-\d{2}-\d{2}|\d+:\d{2}:\d{2}/.test(text);
     }, undefined, { timeout: 120_000, polling: 500 });
     const tUp = Date.now();
@@ -384,7 +393,18 @@ async function main() {
     log(`WebGL renderer: ${webgl}`);
     log(`playback clock shows: ${shownTime ?? "(not found)"}; asked for ${rfc3339(seekNs)} (start + ${seekS.toFixed(3)} s)`);
     log(`wrote ${opts.out} (${opts.width}x${opts.height}) in ${((Date.now() - t0) / 1000).toFixed(1)} s`);
+    done = true;
   } finally {
+    // On a failure, what the page showed then helps more than the error alone.
+    if (!done && page !== undefined) {
+      const failed = opts.out.replace(/(\.png)?$/i, ".failed.png");
+      try {
+        await page.screenshot({ path: failed });
+        log(`the page at the failure: ${failed}`);
+      } catch {
+        // the page is gone
+      }
+    }
     await context.close();
     server.close();
     await fsp.rm(userDataDir, { recursive: true, force: true });

@@ -22,6 +22,12 @@
         },
       }),
     );
+    // ?sidebar=closed (screenshot.mjs --no-sidebar): start with the left sidebar (Data source,
+    // topics) closed, so the panels get the whole width. The app keeps that state in the
+    // persisted "fox.workspace" store; sidebarItem null means no item selected.
+    if (new URLSearchParams(window.location.search).get("sidebar") === "closed") {
+      localStorage.setItem("fox.workspace", JSON.stringify({ state: { sidebarItem: null }, version: 0 }));
+    }
     status("fetching layout");
     const layoutData = await (await fetch("/layout.json")).json();
 
