@@ -3,7 +3,7 @@
 //
 //   node screenshot.mjs FILE.mcap OUT.png [--layout layout.json] [--seek SECONDS]
 //                       [--size 1600x900] [--settle SECONDS] [--timeout SECONDS]
-//                       [--no-sidebar] [--chromium /usr/bin/chromium]
+//                       [--no-sidebar] [--time-format tod|sec] [--chromium /usr/bin/chromium]
 //
 // The viewer is the Foxglove Studio 1.48.0 web app (MPL-2.0; the code base that
 // Lichtblick forked), from the prebuilt browser bundle that the npm package
@@ -31,14 +31,15 @@ function usage(msg) {
   console.error(
     "usage: node screenshot.mjs FILE.mcap OUT.png [--layout layout.json] [--seek SECONDS]\n" +
       "                          [--size WxH] [--settle SECONDS] [--timeout SECONDS] [--no-sidebar]\n" +
-      "                          [--chromium PATH]\n" +
+      "                          [--time-format tod|sec] [--chromium PATH]\n" +
       "  --seek    seconds after the recording's first message (default: its last message)\n" +
       "  --layout  Foxglove Studio layout JSON (default: layout.json beside this script)\n" +
       "  --size    viewport in CSS pixels (default 1600x900)\n" +
       "  --settle  seconds to wait at least once the app is up (default 6); then it waits\n" +
       "            until the page stops changing (3 equal screenshots 2 s apart)\n" +
       "  --timeout seconds to wait at most for that (default 300); then it shoots anyway\n" +
-      "  --no-sidebar  start with the app's left sidebar (Data source, topics) closed",
+      "  --no-sidebar  start with the app's left sidebar (Data source, topics) closed\n" +
+      "  --time-format how the app shows times: tod (time of day, default) or sec (seconds)",
   );
   process.exit(2);
 }
@@ -53,6 +54,7 @@ function parseArgs(argv) {
     timeout: 300,
     chromium: process.env.CHROMIUM ?? "/usr/bin/chromium",
     sidebar: true,
+    timeFormat: "tod",
   };
   const pos = [];
   for (let i = 0; i < argv.length; i++) {
@@ -67,6 +69,7 @@ function parseArgs(argv) {
     else if (a === "--timeout") opts.timeout = Number(val());
     else if (a === "--chromium") opts.chromium = val();
     else if (a === "--no-sidebar") opts.sidebar = false;
+    else if (a === "--time-format") opts.timeFormat = val();
     else if (a === "--size") {
       const m = /^(\d+)x(\d+)$/.exec(val());
       if (!m) usage("--size takes WxH, e.g. 1600x900");
@@ -79,6 +82,7 @@ function parseArgs(argv) {
   if (pos.length !== 2) usage("need FILE.mcap and OUT.png");
   if (opts.seek !== undefined && !Number.isFinite(opts.seek)) usage("--seek takes a number");
   if (!Number.isFinite(opts.settle)) usage("--settle takes a number");
+  if (opts.timeFormat !== "tod" && opts.timeFormat !== "sec") usage("--time-format takes tod or sec");
   if (!Number.isFinite(opts.timeout)) usage("--timeout takes a number");
   [opts.mcap, opts.out] = pos.map((p) => path.resolve(p));
   opts.layout = path.resolve(opts.layout);
@@ -272,7 +276,9 @@ async function main() {
   const origin = `http://127.0.0.1:${server.address().port}`;
   const fileUrl = `${origin}/data/${mcapName}`;
   const q = new URLSearchParams({ ds: "remote-file", "ds.url": fileUrl, layoutId: "hhma", time: rfc3339(seekNs) });
-  if (!opts.sidebar) q.set("sidebar", "closed"); // read by viewer/boot.js, not by the app
+  // read by viewer/boot.js, not by the app
+  if (!opts.sidebar) q.set("sidebar", "closed");
+  if (opts.timeFormat === "sec") q.set("timeformat", "SEC");
   const pageUrl = `${origin}/?${q}`;
   log(`serving on ${origin}; layout ${opts.layout}`);
   log(`opening ${pageUrl}`);
@@ -344,7 +350,7 @@ async function main() {
     await page.waitForFunction(() => {
       const canvas = document.querySelector("canvas");
       const text = [document.body.innerText, ...[...document.querySelectorAll("input")].map((i) => i.value)].join("\n");
-      return canvas !== null && /\d{4}-\d{2}-\d{2}|\d+:\d{2}:\d{2}/.test(text);
+      return canvas !== null && /\d{4}-\d{2}-\d{2}|\d+:\d{2}:\d{2}|\d+\.\d{9}/.test(text);
     }, undefined, { timeout: 120_000, polling: 500 });
     const tUp = Date.now();
     log(`app up after ${((tUp - t0) / 1000).toFixed(1)} s; waiting for the panels to stop changing ` +
@@ -383,7 +389,7 @@ async function main() {
     await page.screenshot({ path: opts.out });
     // The playback bar's clock is a text field (the sidebar's start and end are plain text).
     const shownTime = await page.evaluate(() =>
-      [...document.querySelectorAll("input")].map((i) => i.value).find((v) => /\d{1,2}:\d{2}:\d{2}/.test(v)),
+      [...document.querySelectorAll("input")].map((i) => i.value).find((v) => /\d{1,2}:\d{2}:\d{2}|^\d+\.\d{9}$/.test(v)),
     );
     // Anything the app shows as an alert (toasts, panel errors) is worth a look at the picture.
     const alerts = await page.evaluate(() =>

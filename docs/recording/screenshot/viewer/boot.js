@@ -92,6 +92,9 @@
     const appConfiguration = new MemoryAppConfiguration({
       [S.COLOR_SCHEME]: "dark",
       [S.TIMEZONE]: "UTC",
+      // ?timeformat=SEC (screenshot.mjs --time-format sec): times as seconds (142.000000000)
+      // instead of the time of day, for recordings whose clock starts at 0 (hhma's sim time).
+      [S.TIME_FORMAT]: new URLSearchParams(window.location.search).get("timeformat") === "SEC" ? "SEC" : "TOD",
       [S.TELEMETRY_ENABLED]: false,
       [S.CRASH_REPORTING_ENABLED]: false,
       [S.UPDATES_ENABLED]: false,
