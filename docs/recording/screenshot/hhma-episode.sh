@@ -20,4 +20,4 @@ rm -f "$HERE/out/ep.mcap"
 # The default seek is the recording's last message: tick 142, when f0/uuv2 finds the target
 # and /episode (the summary) is written.
 cd "$HERE"
-node screenshot.mjs out/ep.mcap "$OUT" --size 1120x700 --no-sidebar
+node screenshot.mjs out/ep.mcap "$OUT" --size 1120x700 --no-sidebar --time-format sec
