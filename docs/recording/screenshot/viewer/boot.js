@@ -22,6 +22,12 @@
         },
       }),
     );
+    // ?sidebar=closed (screenshot.mjs --no-sidebar): start with the left sidebar (Data source,
+    // topics) closed, so the panels get the whole width. The app keeps that state in the
+    // persisted "fox.workspace" store; sidebarItem null means no item selected.
+    if (new URLSearchParams(window.location.search).get("sidebar") === "closed") {
+      localStorage.setItem("fox.workspace", JSON.stringify({ state: { sidebarItem: null }, version: 0 }));
+    }
     status("fetching layout");
     const layoutData = await (await fetch("/layout.json")).json();
 
@@ -86,6 +92,9 @@
     const appConfiguration = new MemoryAppConfiguration({
       [S.COLOR_SCHEME]: "dark",
       [S.TIMEZONE]: "UTC",
+      // ?timeformat=SEC (screenshot.mjs --time-format sec): times as seconds (142.000000000)
+      // instead of the time of day, for recordings whose clock starts at 0 (hhma's sim time).
+      [S.TIME_FORMAT]: new URLSearchParams(window.location.search).get("timeformat") === "SEC" ? "SEC" : "TOD",
       [S.TELEMETRY_ENABLED]: false,
       [S.CRASH_REPORTING_ENABLED]: false,
       [S.UPDATES_ENABLED]: false,
