@@ -232,7 +232,11 @@ fn replay_rate(file: &Path) -> Result<f64> {
     let start = std::time::Instant::now();
     let rec = hhma_record::Recording::open(file)?;
     let r = crate::replay::check::rerun(&rec)?;
-    anyhow::ensure!(r.same, "{}: replay --check ran another episode", file.display());
+    anyhow::ensure!(
+        r.same,
+        "{}: replay --check ran another episode",
+        file.display()
+    );
     Ok(r.again.ticks as f64 / start.elapsed().as_secs_f64())
 }
 

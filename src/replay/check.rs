@@ -61,7 +61,11 @@ pub fn run(rec: &Recording) -> Result<bool> {
     let recorded = summary(rec)?;
     println!(
         "check: {} — run again {} ticks in {:.2} s ({:.0} ticks/s), digest {}{}",
-        if same { "same episode" } else { "DIFFERENT episode" },
+        if same {
+            "same episode"
+        } else {
+            "DIFFERENT episode"
+        },
         again.ticks,
         secs,
         again.ticks as f64 / secs.max(1e-9),
@@ -69,7 +73,10 @@ pub fn run(rec: &Recording) -> Result<bool> {
         if same {
             String::new()
         } else {
-            format!(" (recorded: {} ticks, digest {})", recorded.ticks, recorded.digest)
+            format!(
+                " (recorded: {} ticks, digest {})",
+                recorded.ticks, recorded.digest
+            )
         }
     );
     Ok(same)
