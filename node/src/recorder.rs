@@ -94,7 +94,8 @@ pub async fn run(args: RecordArgs) -> Result<()> {
 }
 
 fn finish(recorder: Recorder, args: &RecordArgs) -> Result<()> {
-    let s = recorder.finish()?;
+    // Made with a file, so it has its stats.
+    let s = recorder.finish()?.file.unwrap_or_default();
     println!(
         "recorded {}: {} messages, {} bytes, {} dropped (writer queue full)",
         args.out.display(),

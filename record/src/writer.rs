@@ -1,11 +1,13 @@
-//! The IO half of a recording: one thread per file that converts and writes,
-//! fed through a bounded queue the mission loop never waits on.
+//! The IO half of a recording: one thread that converts each event once and
+//! hands the messages to the MCAP file and the live view ([`crate::live`]),
+//! fed through a bounded queue the Zenoh sim's lockstep path never waits on.
 //!
 //! Chunks are closed every [`FLUSH_TICKS`] ticks (and at 1 MiB), each one
 //! written whole before the next begins, so a file whose writer was killed
 //! reads up to its last closed chunk (docs/architecture.md#recording).
 
 use crate::convert::{Converter, Event, Message};
+use crate::live::LiveView;
 use crate::messages::FORMAT;
 use hhma_agents::mission::EpisodeResult;
 use hhma_agents::tap::{FrameFate, Tap};
@@ -30,7 +32,7 @@ pub const FLUSH_TICKS: u64 = 10;
 /// of the paper scenario: several hundred ticks of slack).
 pub const QUEUE: usize = 16_384;
 
-/// A recording that could not be made, naming its file.
+/// A recording that could not be made, naming its file when it has one.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
     #[error("cannot create the recording {file}: {source}")]
@@ -40,6 +42,10 @@ pub enum RecordError {
     },
     #[error("writing the recording {file}: {message}")]
     Write { file: PathBuf, message: String },
+    #[error("starting the recording thread: {0}")]
+    Thread(std::io::Error),
+    #[error("the recording thread panicked")]
+    Panicked,
 }
 
 /// What a recording wrote, and what it lost.
@@ -55,12 +61,31 @@ pub struct RecordStats {
     pub bytes: u64,
 }
 
-/// An MCAP file being written by its own thread; [`Recorder::tap`] feeds it.
+/// A recording's outputs fed by one conversion thread, and the tap that
+/// feeds it: [`Recorder::tap`] copies what the ocean shows into the queue, the
+/// thread converts each event once and hands the messages to the MCAP file
+/// and the live view, whichever it has.
 pub struct Recorder {
-    file: PathBuf,
+    file: Option<PathBuf>,
     tx: SyncSender<Event>,
     dropped: Arc<AtomicU64>,
-    thread: JoinHandle<Result<u64, (u64, String)>>,
+    thread: JoinHandle<Outputs>,
+}
+
+/// What [`Recorder::finish`] hands back.
+pub struct Finished {
+    /// What the MCAP file holds (when there was one).
+    pub file: Option<RecordStats>,
+    /// The live view, still serving: its owner decides how long it lingers.
+    pub live: Option<LiveView>,
+    /// Events the tap dropped because the queue was full (both outputs miss them).
+    pub dropped: u64,
+}
+
+/// What the conversion thread writes to and gives back at the end.
+struct Outputs {
+    file: Option<McapFile>,
+    live: Option<LiveView>,
 }
 
 impl Recorder {
@@ -70,44 +95,30 @@ impl Recorder {
     /// # Errors
     /// The file cannot be created or its header written.
     pub fn create(file: &Path, sc: &Scenario) -> Result<Recorder, RecordError> {
-        let create = |source| RecordError::Create {
-            file: file.into(),
-            source,
-        };
-        let out = File::create(file).map_err(create)?;
-        let mut writer = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Lz4))
-            .chunk_size(Some(1 << 20))
-            .profile("")
-            .library(format!("hhma-record {}", env!("CARGO_PKG_VERSION")))
-            .create(BufWriter::new(out))
-            .map_err(|e| RecordError::Write {
-                file: file.into(),
-                message: e.to_string(),
-            })?;
-        let meta = BTreeMap::from([
-            ("format".to_string(), FORMAT.to_string()),
-            ("geo.latitude".to_string(), sc.geo.latitude.to_string()),
-            ("geo.longitude".to_string(), sc.geo.longitude.to_string()),
-        ]);
-        let header = mcap::records::Metadata {
-            name: "hhma".into(),
-            metadata: meta,
-        };
-        writer
-            .write_metadata(&header)
-            .map_err(|e| RecordError::Write {
-                file: file.into(),
-                message: e.to_string(),
-            })?;
+        Recorder::start(sc, Some(file), None)
+    }
+
+    /// Starts the conversion thread for the MCAP `file` (created here,
+    /// replacing it) and the `live` view, either or both.
+    ///
+    /// # Errors
+    /// The file cannot be created or its header written, or the thread not
+    /// started.
+    pub fn start(
+        sc: &Scenario,
+        file: Option<&Path>,
+        live: Option<LiveView>,
+    ) -> Result<Recorder, RecordError> {
+        let mcap = file.map(|f| McapFile::create(f, sc)).transpose()?;
         let (tx, rx) = mpsc::sync_channel(QUEUE);
         let conv = Converter::new(sc);
+        let out = Outputs { file: mcap, live };
         let thread = std::thread::Builder::new()
             .name("hhma-record".into())
-            .spawn(move || write(writer, conv, rx))
-            .map_err(create)?;
+            .spawn(move || convert(conv, rx, out))
+            .map_err(RecordError::Thread)?;
         Ok(Recorder {
-            file: file.into(),
+            file: file.map(Path::to_path_buf),
             tx,
             dropped: Arc::new(AtomicU64::new(0)),
             thread,
@@ -123,12 +134,12 @@ impl Recorder {
         })
     }
 
-    /// Waits for the writer to drain the queue and close the file (call once
-    /// the tap is finished or dropped).
+    /// Waits for the thread to drain the queue and close the file (call once
+    /// the tap is finished or dropped); the live view comes back serving.
     ///
     /// # Errors
     /// A write failed: the error names the file and counts what was lost.
-    pub fn finish(self) -> Result<RecordStats, RecordError> {
+    pub fn finish(self) -> Result<Finished, RecordError> {
         let Recorder {
             file,
             tx,
@@ -136,23 +147,35 @@ impl Recorder {
             thread,
         } = self;
         drop(tx);
-        let joined = thread
-            .join()
-            .unwrap_or(Err((0, "the writer thread panicked".into())));
-        let bytes = std::fs::metadata(&file).map_or(0, |m| m.len());
         let dropped = dropped.load(Ordering::Relaxed);
-        match joined {
-            Ok(messages) => Ok(RecordStats {
-                messages,
-                dropped,
-                failed: 0,
-                bytes,
-            }),
-            Err((failed, why)) => Err(RecordError::Write {
-                file,
-                message: format!("{why} ({failed} messages not written, {dropped} dropped)"),
-            }),
-        }
+        let out = thread.join().map_err(|_| RecordError::Panicked)?;
+        let stats = match (out.file, file) {
+            (Some(mcap), Some(file)) => match mcap.close() {
+                Ok(messages) => Some(RecordStats {
+                    messages,
+                    dropped,
+                    failed: 0,
+                    bytes: std::fs::metadata(&file).map_or(0, |m| m.len()),
+                }),
+                Err((failed, why)) => {
+                    if let Some(live) = out.live {
+                        live.close();
+                    }
+                    return Err(RecordError::Write {
+                        file,
+                        message: format!(
+                            "{why} ({failed} messages not written, {dropped} dropped)"
+                        ),
+                    });
+                }
+            },
+            _ => None,
+        };
+        Ok(Finished {
+            file: stats,
+            live: out.live,
+            dropped,
+        })
     }
 }
 
@@ -229,95 +252,150 @@ impl Tap for QueueTap {
     }
 }
 
-/// The writer thread: converts each event, writes its messages, closes a
-/// chunk every [`FLUSH_TICKS`] ticks and the file when the queue closes.
-/// Returns the messages written, or those that failed and why.
-fn write(
-    mut w: mcap::Writer<BufWriter<File>>,
-    mut conv: Converter,
-    rx: Receiver<Event>,
-) -> Result<u64, (u64, String)> {
-    let mut channels: HashMap<String, (u16, u32)> = HashMap::new();
-    let mut schemas: HashMap<String, u16> = HashMap::new();
+/// The conversion thread: converts each event once and hands its messages
+/// to every output, until the queue closes.
+fn convert(mut conv: Converter, rx: Receiver<Event>, mut outputs: Outputs) -> Outputs {
     let mut out: Vec<Message> = Vec::new();
-    let (mut written, mut ticks) = (0u64, 0u64);
-    let mut failure: Option<(u64, String)> = None;
     for event in rx {
         let tick = matches!(event, Event::Tick { .. });
         conv.convert(event, &mut out);
-        if let Some((failed, _)) = &mut failure {
-            *failed += out.len() as u64;
-            out.clear();
-            continue;
+        if let Some(f) = &mut outputs.file {
+            f.write(&out, tick);
         }
-        for m in out.drain(..) {
-            match put(&mut w, &mut channels, &mut schemas, &m) {
-                Ok(()) => written += 1,
-                Err(e) => {
-                    failure = Some((1, e.to_string()));
-                    break;
-                }
-            }
+        if let Some(l) = &mut outputs.live {
+            l.log(&out);
         }
-        if let Some((failed, _)) = &mut failure {
-            *failed += out.len() as u64;
-            out.clear();
-            continue;
-        }
-        if tick {
-            ticks += 1;
-            if ticks % FLUSH_TICKS == 0 {
-                if let Err(e) = w.flush() {
-                    failure = Some((0, e.to_string()));
-                }
-            }
-        }
+        out.clear();
     }
-    if failure.is_none() {
-        if let Err(e) = w.finish() {
-            failure = Some((0, e.to_string()));
-        }
+    if let Some(l) = &mut outputs.live {
+        l.end();
     }
-    match failure {
-        None => Ok(written),
-        Some(f) => Err(f),
-    }
+    outputs
 }
 
-/// Writes one message, adding its schema and channel the first time.
-fn put(
-    w: &mut mcap::Writer<BufWriter<File>>,
-    channels: &mut HashMap<String, (u16, u32)>,
-    schemas: &mut HashMap<String, u16>,
-    m: &Message,
-) -> mcap::McapResult<()> {
-    let (channel, seq) = match channels.get_mut(&m.topic) {
-        Some(c) => c,
-        None => {
-            let (schema, encoding) = (m.describe)();
-            let schema_id = match schema {
-                None => 0,
-                Some(s) => match schemas.get(&s.name) {
-                    Some(&id) => id,
-                    None => {
-                        let id = w.add_schema(&s.name, &s.encoding, &s.data)?;
-                        schemas.insert(s.name.clone(), id);
-                        id
+/// An MCAP file open for writing: it closes a chunk every [`FLUSH_TICKS`]
+/// ticks and, after its first failed write, only counts what it loses.
+struct McapFile {
+    w: mcap::Writer<BufWriter<File>>,
+    channels: HashMap<String, (u16, u32)>,
+    schemas: HashMap<String, u16>,
+    written: u64,
+    ticks: u64,
+    /// Messages lost since the first error, and that error.
+    failure: Option<(u64, String)>,
+}
+
+impl McapFile {
+    /// Creates `file` with the header and the scenario's metadata.
+    fn create(file: &Path, sc: &Scenario) -> Result<McapFile, RecordError> {
+        let failed = |e: mcap::McapError| RecordError::Write {
+            file: file.into(),
+            message: e.to_string(),
+        };
+        let out = File::create(file).map_err(|source| RecordError::Create {
+            file: file.into(),
+            source,
+        })?;
+        let mut w = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Lz4))
+            .chunk_size(Some(1 << 20))
+            .profile("")
+            .library(format!("hhma-record {}", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(out))
+            .map_err(failed)?;
+        let meta = BTreeMap::from([
+            ("format".to_string(), FORMAT.to_string()),
+            ("geo.latitude".to_string(), sc.geo.latitude.to_string()),
+            ("geo.longitude".to_string(), sc.geo.longitude.to_string()),
+        ]);
+        w.write_metadata(&mcap::records::Metadata {
+            name: "hhma".into(),
+            metadata: meta,
+        })
+        .map_err(failed)?;
+        Ok(McapFile {
+            w,
+            channels: HashMap::new(),
+            schemas: HashMap::new(),
+            written: 0,
+            ticks: 0,
+            failure: None,
+        })
+    }
+
+    /// Writes one event's messages; `tick` when the event was a tick.
+    fn write(&mut self, out: &[Message], tick: bool) {
+        let mut rest = out.iter();
+        if self.failure.is_none() {
+            for m in rest.by_ref() {
+                match self.put(m) {
+                    Ok(()) => self.written += 1,
+                    Err(e) => {
+                        self.failure = Some((1, e.to_string()));
+                        break;
                     }
-                },
-            };
-            let id = w.add_channel(schema_id, &m.topic, &encoding, &BTreeMap::new())?;
-            channels.entry(m.topic.clone()).or_insert((id, 0))
+                }
+            }
         }
-    };
-    *seq += 1;
-    w.write_to_known_channel(
-        &MessageHeader {
-            channel_id: *channel,
-            sequence: *seq,
-            log_time: m.time,
-            publish_time: m.time,
-        },
-        &m.data,
-    )
+        if let Some((failed, _)) = &mut self.failure {
+            *failed += rest.len() as u64;
+            return;
+        }
+        if tick {
+            self.ticks += 1;
+            if self.ticks.is_multiple_of(FLUSH_TICKS) {
+                if let Err(e) = self.w.flush() {
+                    self.failure = Some((0, e.to_string()));
+                }
+            }
+        }
+    }
+
+    /// Closes the file: the messages written, or those lost and why.
+    fn close(mut self) -> Result<u64, (u64, String)> {
+        if self.failure.is_none() {
+            if let Err(e) = self.w.finish() {
+                self.failure = Some((0, e.to_string()));
+            }
+        }
+        match self.failure {
+            None => Ok(self.written),
+            Some(f) => Err(f),
+        }
+    }
+
+    /// Writes one message, adding its schema and channel the first time.
+    fn put(&mut self, m: &Message) -> mcap::McapResult<()> {
+        let (channel, seq) = match self.channels.get_mut(&m.topic) {
+            Some(c) => c,
+            None => {
+                let (schema, encoding) = (m.describe)();
+                let schema_id = match schema {
+                    None => 0,
+                    Some(s) => match self.schemas.get(&s.name) {
+                        Some(&id) => id,
+                        None => {
+                            let id = self.w.add_schema(&s.name, &s.encoding, &s.data)?;
+                            self.schemas.insert(s.name.clone(), id);
+                            id
+                        }
+                    },
+                };
+                let id = self
+                    .w
+                    .add_channel(schema_id, &m.topic, &encoding, &BTreeMap::new())?;
+                self.channels.entry(m.topic.clone()).or_insert((id, 0))
+            }
+        };
+        *seq += 1;
+        self.w.write_to_known_channel(
+            &MessageHeader {
+                channel_id: *channel,
+                sequence: *seq,
+                log_time: m.time,
+                publish_time: m.time,
+            },
+            &m.data,
+        )
+    }
 }
