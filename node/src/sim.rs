@@ -95,6 +95,15 @@ pub struct SimArgs {
     /// (docs/architecture.md#recording).
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
+    /// Serve the recording's channels live on this address over the Foxglove
+    /// WebSocket protocol (one episode; Foxglove: Open connection, Foxglove
+    /// WebSocket, ws://IP:PORT). The lockstep path never waits for it: what
+    /// its queue cannot take is dropped and counted in the log.
+    #[arg(long, value_name = "IP:PORT")]
+    pub foxglove: Option<String>,
+    /// Seconds the live view keeps serving after the episode ends.
+    #[arg(long, value_name = "SECS", default_value_t = 0.0)]
+    pub foxglove_linger: f64,
 }
 
 /// A wake-up at one instant, slept on a blocking thread: tokio's timer wheel
@@ -358,13 +367,30 @@ pub async fn run(args: SimArgs) -> Result<()> {
         return crate::acl::print(&args.config, &args.run, args.print_acl);
     }
     let cfg = config(&args)?;
-    let recorder = match &args.record {
-        Some(_) if cfg.episodes > 1 => {
-            return Err(usage("--record records one episode: drop --episodes"))
+    if cfg.episodes > 1 {
+        if args.record.is_some() {
+            return Err(usage("--record records one episode: drop --episodes"));
         }
-        Some(file) => Some(hhma_record::Recorder::create(file, &cfg.scenario).map_err(usage)?),
+        if args.foxglove.is_some() {
+            return Err(usage("--foxglove serves one episode: drop --episodes"));
+        }
+    }
+    let linger = secs("foxglove-linger", args.foxglove_linger)?;
+    let live = match &args.foxglove {
+        Some(addr) => Some(hhma_record::LiveView::serve(addr).await.map_err(usage)?),
         None => None,
     };
+    let foxglove = live.as_ref().map(hhma_record::LiveView::url);
+    let recorder = match (&args.record, live) {
+        (None, None) => None,
+        (file, live) => Some(
+            hhma_record::Recorder::start(&cfg.scenario, file.as_deref(), live).map_err(usage)?,
+        ),
+    };
+    if let Some(url) = &foxglove {
+        // stdout is the SimLines'; `hhma run` prints the line from `Ready`.
+        eprintln!("foxglove: serving {url}");
+    }
     let run = cfg.run.clone();
     let mut core = SimCore::new(cfg, Instant::now());
     if let Some(r) = &recorder {
@@ -375,6 +401,7 @@ pub async fn run(args: SimArgs) -> Result<()> {
         endpoint,
         run: run.as_str().to_string(),
         scenario: core.scenario_hash().to_string(),
+        foxglove,
     })?;
     let result = loop {
         while let Some(t) = core.poll_transmit() {
@@ -403,17 +430,35 @@ pub async fn run(args: SimArgs) -> Result<()> {
             Wake::Stop => break Err(anyhow::anyhow!("interrupted")),
         }
     };
-    let Shell { session, .. } = shell;
+    let Shell {
+        session, mut stop, ..
+    } = shell;
     // The episode's tap went with its ocean; a run cut short drops the core's.
     drop(core);
     if let Some(r) = recorder {
-        let stats = r.finish()?;
-        tracing::info!(
-            "recording: {} messages, {} dropped, {} bytes",
-            stats.messages,
-            stats.dropped,
-            stats.bytes
-        );
+        let done = r.finish()?;
+        if let Some(stats) = &done.file {
+            tracing::info!(
+                "recording: {} messages, {} dropped, {} bytes",
+                stats.messages,
+                stats.dropped,
+                stats.bytes
+            );
+        }
+        if let Some(live) = done.live {
+            tracing::info!(
+                "live view: {} messages, {} dropped (queue full)",
+                live.messages(),
+                done.dropped
+            );
+            if result.is_ok() {
+                tokio::select! {
+                    () = tokio::time::sleep(linger) => {}
+                    () = signal::stopped(&mut stop) => {}
+                }
+            }
+            live.close();
+        }
     }
     session
         .close()

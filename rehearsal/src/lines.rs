@@ -49,6 +49,9 @@ pub enum SimLine {
         /// The scenario's fingerprint: every agent must run the same file.
         #[serde(default)]
         scenario: String,
+        /// Where the live view serves (`ws://IP:PORT`), with `--foxglove`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        foxglove: Option<String>,
     },
     /// About once per `--status-every`.
     Status(Status),
