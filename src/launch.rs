@@ -68,6 +68,10 @@ pub struct RunPlan<'a> {
     pub verbose: bool,
     /// Record the (single) episode to this MCAP file.
     pub record: Option<&'a Path>,
+    /// Serve the (single) episode live on this `IP:PORT` (Foxglove WebSocket).
+    pub foxglove: Option<&'a str>,
+    /// Seconds the live view keeps serving after the episode.
+    pub foxglove_linger: f64,
 }
 
 impl RunPlan<'_> {
@@ -80,7 +84,22 @@ impl RunPlan<'_> {
                 "--record records one episode: drop --episodes",
             ));
         }
+        if self.foxglove.is_some() && self.episodes > 1 {
+            return Err(hhma_node::usage(
+                "--foxglove serves one episode: drop --episodes",
+            ));
+        }
+        self.linger()?;
         Ok(())
+    }
+
+    fn linger(&self) -> Result<Duration> {
+        Duration::try_from_secs_f64(self.foxglove_linger).map_err(|_| {
+            hhma_node::usage(format!(
+                "--foxglove-linger {}: expected a non-negative number of seconds",
+                self.foxglove_linger
+            ))
+        })
     }
 }
 
@@ -107,7 +126,21 @@ pub fn in_process(plan: &RunPlan) -> Result<RunSummary> {
                 seed: plan.seed + i,
                 record: true,
             };
-            let (result, stats) = crate::recording::episode(&spec, plan.record)?;
+            let live = plan
+                .foxglove
+                .map(|addr| {
+                    Ok::<_, anyhow::Error>(crate::recording::Live {
+                        addr,
+                        speed: plan.speed,
+                        linger: plan.linger()?,
+                    })
+                })
+                .transpose()?;
+            let out = crate::recording::Outputs {
+                record: plan.record,
+                live,
+            };
+            let (result, stats) = crate::recording::episode(&spec, out)?;
             if stats.is_some() {
                 recording = stats;
             }
@@ -156,6 +189,10 @@ pub fn zenoh(plan: &RunPlan) -> Result<RunSummary> {
             ))
         })?;
     }
+    if let Some(addr) = plan.foxglove {
+        // The sim serves it; a bad or busy address is told here, first.
+        hhma_record::live::check(addr).map_err(hhma_node::usage)?;
+    }
     // Agents and sim read the very scenario this process resolved (overrides included).
     let scenario_file = plan.out.join("scenario.toml");
     let text = toml::to_string(plan.scenario).context("serialising the scenario")?;
@@ -202,6 +239,18 @@ pub fn zenoh(plan: &RunPlan) -> Result<RunSummary> {
                     .map(|f| vec!["--record".into(), f.as_os_str().to_owned()])
                     .unwrap_or_default(),
             )
+            .args(
+                plan.foxglove
+                    .map(|addr| {
+                        vec![
+                            "--foxglove".to_string(),
+                            addr.to_string(),
+                            "--foxglove-linger".to_string(),
+                            plan.foxglove_linger.to_string(),
+                        ]
+                    })
+                    .unwrap_or_default(),
+            )
             .args(["--tick-timeout", &plan.tick_timeout.to_string()])
             .args([
                 "--clock",
@@ -227,7 +276,12 @@ pub fn zenoh(plan: &RunPlan) -> Result<RunSummary> {
     let ready_by = Instant::now() + Duration::from_secs(60);
     loop {
         match lines.recv_timeout(ready_by.saturating_duration_since(Instant::now())) {
-            Ok(Ok(SimLine::Ready { .. })) => break,
+            Ok(Ok(SimLine::Ready { foxglove, .. })) => {
+                if let Some(url) = foxglove {
+                    eprintln!("foxglove: serving {url}");
+                }
+                break;
+            }
             Ok(Ok(_)) => {}
             Ok(Err(e)) => anyhow::bail!("hhma-sim printed a line that is not a SimLine: {e}"),
             Err(_) => {

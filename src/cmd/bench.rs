@@ -86,6 +86,8 @@ pub fn run(a: Args) -> Result<()> {
             out: &a.out,
             verbose: false,
             record: None,
+            foxglove: None,
+            foxglove_linger: 0.0,
         };
         plan.check()?;
         let z = launch::zenoh(&plan)?;
@@ -192,6 +194,8 @@ fn record_table(
                     out: &a.out,
                     verbose: false,
                     record,
+                    foxglove: None,
+                    foxglove_linger: 0.0,
                 };
                 let i = launch::in_process(&plan).with_context(|| cfg.display().to_string())?;
                 let z = launch::zenoh(&plan).with_context(|| cfg.display().to_string())?;

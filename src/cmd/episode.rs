@@ -35,7 +35,13 @@ pub fn run(a: Args) -> Result<()> {
         seed: a.setup.seed(&sc),
         record: true,
     };
-    let (ep, stats) = recording::episode(&spec, a.record.as_deref())?;
+    let (ep, stats) = recording::episode(
+        &spec,
+        recording::Outputs {
+            record: a.record.as_deref(),
+            live: None,
+        },
+    )?;
     let png = plot_trajectory(&sc, &ep, &a.out)?;
     let json = serde_json::to_string(&ep)?;
     std::fs::write(a.out.join("episode.json"), format!("{json}\n"))?;

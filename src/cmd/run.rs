@@ -25,7 +25,8 @@ pub struct Args {
     /// (wall-clock pacing, as on the vehicles).
     #[arg(long, value_enum, default_value = "lockstep")]
     clock: ClockMode,
-    /// Real time: simulated seconds per wall second.
+    /// Real time: simulated seconds per wall second (also the pace of
+    /// `--in-process --foxglove`).
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
     /// Lockstep: seconds the sim waits for a vehicle's tick before holding its
@@ -45,6 +46,18 @@ pub struct Args {
     /// writes it): docs/architecture.md#recording.
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<PathBuf>,
+    /// Serve the recording's channels live over the Foxglove WebSocket
+    /// protocol on IP:PORT while the episode runs (one episode; in Foxglove:
+    /// Open connection, Foxglove WebSocket, ws://IP:PORT). Over Zenoh the sim
+    /// serves it and lockstep runs as fast as ever (watch with --clock
+    /// realtime). In process, where lockstep runs some 100k ticks/s, far too
+    /// fast to watch, the loop is paced to --speed. Neither changes the
+    /// digest.
+    #[arg(long, value_name = "IP:PORT")]
+    foxglove: Option<String>,
+    /// Seconds the live view keeps serving after the episode ends.
+    #[arg(long, value_name = "SECS", default_value_t = 0.0)]
+    foxglove_linger: f64,
 }
 
 /// Exit code 1 when any process died; the summary is printed first either way.
@@ -63,6 +76,8 @@ pub fn run(a: Args) -> Result<()> {
         out: &a.out,
         verbose: a.verbose,
         record: a.record.as_deref(),
+        foxglove: a.foxglove.as_deref(),
+        foxglove_linger: a.foxglove_linger,
     };
     if a.in_process && a.clock == ClockMode::Realtime {
         return Err(usage(
