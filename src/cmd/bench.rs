@@ -49,6 +49,12 @@ pub struct Args {
     /// the recording table (0: skip it). The files go to OUT/record-*.mcap.
     #[arg(long, default_value_t = 0)]
     record_episodes: u64,
+    /// Lockstep episodes per scenario over Zenoh without and with
+    /// `--foxglove`, unwatched and with a client subscribed to every channel,
+    /// alternating, for the live-view table (0: skip it). In process the live
+    /// view paces the loop to real time, so it is not measured there.
+    #[arg(long, default_value_t = 0)]
+    live_episodes: u64,
     /// Scratch directory for the processes' scenario files and logs; the
     /// lockstep table's cost per tick against the number of vehicles is drawn
     /// to OUT/scaling.png.
@@ -130,6 +136,9 @@ pub fn run(a: Args) -> Result<()> {
     }
     if a.record_episodes > 0 {
         record_table(&a, planner, &policies)?;
+    }
+    if a.live_episodes > 0 {
+        live_table(&a, planner, &policies)?;
     }
     let png = a.out.join("scaling.png");
     scaling_plot(&rows, &png)?;
@@ -223,6 +232,114 @@ fn record_table(
         );
     }
     Ok(())
+}
+
+/// Lockstep ticks/s over Zenoh without `--foxglove`, with it and no client,
+/// and with a client subscribed to every channel, episode by episode
+/// alternating; and the share of the messages logged that client received
+/// (the server drops a slow client's oldest).
+fn live_table(
+    a: &Args,
+    planner: hhma_agents::planner::PlannerKind,
+    policies: &hhma_agents::policy::PolicyFiles,
+) -> Result<()> {
+    println!();
+    println!("| scenario | ticks/episode | lockstep over Zenoh (median ticks/s) | --foxglove, no client | ratio | client subscribed to all | ratio | messages the client received |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for cfg in &a.configs {
+        let sc = scenario(cfg, a.max_time)?;
+        let mut rates: [Vec<f64>; 3] = Default::default();
+        let (mut ticks, mut received) = (Vec::new(), Vec::new());
+        for k in 0..a.live_episodes {
+            for (variant, rate) in rates.iter_mut().enumerate() {
+                let addr = format!("127.0.0.1:{}", hhma_node::session::free_port()?);
+                let plan = RunPlan {
+                    scenario: &sc,
+                    planner,
+                    policies,
+                    seed: a.seed + k,
+                    episodes: 1,
+                    clock: ClockMode::Lockstep,
+                    speed: 1.0,
+                    tick_timeout: 10.0,
+                    out: &a.out,
+                    verbose: false,
+                    record: None,
+                    foxglove: (variant > 0).then_some(addr.as_str()),
+                    foxglove_linger: 0.0,
+                };
+                let client = (variant == 2).then(|| watch(addr.clone()));
+                let z = launch::zenoh(&plan).with_context(|| cfg.display().to_string())?;
+                if !z.died.is_empty() {
+                    anyhow::bail!("{}", z.died.join("; "));
+                }
+                rate.extend(z.episodes.iter().map(|e| e.ticks_per_s));
+                if let (Some(c), Some(e)) = (client, z.episodes.first()) {
+                    let n = c
+                        .join()
+                        .map_err(|_| anyhow::anyhow!("the client panicked"))??;
+                    received.push(n as f64);
+                    ticks.push(e.result.ticks as f64);
+                }
+            }
+        }
+        let [z0, z1, z2] = rates.map(median);
+        println!(
+            "| {} | {:.0} | {z0:.0} | {z1:.0} | {:.2} | {z2:.0} | {:.2} | {:.0} per tick |",
+            cfg.display(),
+            median(ticks.clone()),
+            z1 / z0,
+            z2 / z0,
+            median(received.iter().zip(&ticks).map(|(n, t)| n / t).collect()),
+        );
+    }
+    Ok(())
+}
+
+/// A Foxglove WebSocket client on its own thread: connects to `addr` as soon
+/// as it accepts (within 60 s), subscribes to every channel advertised, and
+/// counts the messages it receives until the server closes.
+fn watch(addr: String) -> std::thread::JoinHandle<Result<u64>> {
+    use tungstenite::client::IntoClientRequest;
+    use tungstenite::Message;
+    std::thread::spawn(move || {
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+        let stream = loop {
+            match std::net::TcpStream::connect(&addr) {
+                Ok(s) => break s,
+                Err(_) if std::time::Instant::now() < deadline => {
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                }
+                Err(e) => anyhow::bail!("no live view on {addr}: {e}"),
+            }
+        };
+        let mut req = format!("ws://{addr}").into_client_request()?;
+        req.headers_mut()
+            .insert("sec-websocket-protocol", "foxglove.sdk.v1".parse()?);
+        let (mut ws, _) = tungstenite::client(req, stream)?;
+        let (mut received, mut subs) = (0u64, 0u32);
+        while let Ok(msg) = ws.read() {
+            match msg {
+                Message::Text(t) => {
+                    let v: serde_json::Value = serde_json::from_str(t.as_str())?;
+                    if v["op"] != "advertise" {
+                        continue;
+                    }
+                    let mut list = Vec::new();
+                    for c in v["channels"].as_array().into_iter().flatten() {
+                        subs += 1;
+                        list.push(serde_json::json!({"id": subs, "channelId": c["id"]}));
+                    }
+                    let sub = serde_json::json!({"op": "subscribe", "subscriptions": list});
+                    ws.send(Message::text(sub.to_string()))?;
+                }
+                Message::Binary(b) if b.first() == Some(&1) => received += 1,
+                Message::Close(_) => break,
+                _ => {}
+            }
+        }
+        Ok(received)
+    })
 }
 
 /// Zenoh's floor for each lockstep row's vehicle count ([`hhma_node::floor`]), and the
