@@ -82,10 +82,7 @@ fn listen(addr: &str, topics: &[&str]) -> Heard {
     let stream = loop {
         match TcpStream::connect(addr) {
             Ok(s) => break s,
-            Err(e) if Instant::now() < deadline => {
-                let _ = e;
-                std::thread::sleep(Duration::from_millis(20));
-            }
+            Err(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(20)),
             Err(e) => panic!("no live view on {addr}: {e}"),
         }
     };
@@ -182,7 +179,13 @@ fn check(heard: &Heard, ticks: u64, at_least: usize) {
         assert_eq!(c["schemaName"], schema, "{topic}: {c}");
         assert_eq!(c["encoding"], encoding, "{topic}: {c}");
     }
-    let poses = &heard.data["/f0/uuv1/pose"];
+    let received = |topic: &str| {
+        heard
+            .data
+            .get(topic)
+            .unwrap_or_else(|| panic!("no {topic} message received"))
+    };
+    let poses = received("/f0/uuv1/pose");
     assert!(poses.len() >= at_least, "{} poses", poses.len());
     let mut last = None;
     for (time, payload) in poses {
@@ -195,7 +198,7 @@ fn check(heard: &Heard, ticks: u64, at_least: usize) {
         assert!(ns <= ticks * 1_000_000_000);
         last = Some(ns);
     }
-    let scenes = &heard.data["/scene"];
+    let scenes = received("/scene");
     assert!(scenes.len() >= at_least && scenes.iter().all(|(_, p)| !p.is_empty()));
     assert!(!heard.times.is_empty(), "the clock follows sim time");
     assert!(
