@@ -173,7 +173,11 @@ pub fn run_all(
                 None => run_episode(&spec).map_err(anyhow::Error::from),
                 Some(dir) => {
                     let file = dir.join(format!("{planner}-{seed}.mcap"));
-                    recording::episode(&spec, Some(&file)).map(|(r, _)| r)
+                    let out = recording::Outputs {
+                        record: Some(&file),
+                        live: None,
+                    };
+                    recording::episode(&spec, out).map(|(r, _)| r)
                 }
             };
             bar.inc(1);
