@@ -298,9 +298,8 @@ fn build(
                     rec.file.display()
                 )));
             }
-            let o = sc.formations[usize::from(f)].origin;
             let (e, p) = (actor(Role::Estimating)?, actor(Role::Planning)?);
-            let rl = RlPlanner::new(e, p, [o[0], o[1]]);
+            let rl = RlPlanner::new(e, p, sc.formations[usize::from(f)].origin);
             Ok(Box::new(UsvComputer::new(f, sc, Box::new(rl))))
         }
         _ => Err(usage(format!(

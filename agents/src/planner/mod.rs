@@ -166,21 +166,17 @@ impl PlannerKind {
                 Box::new(Sweep::new(sc, f, square_path, b.dense_spacing))
             }
             PlannerKind::Oracle => Box::new(Oracle),
-            PlannerKind::Rl => {
-                let o = sc.formations[f].origin;
-                Box::new(RlPlanner::new(
-                    Box::new(policies.load(Role::Estimating)?),
-                    Box::new(policies.load(Role::Planning)?),
-                    [o[0], o[1]],
-                ))
-            }
+            PlannerKind::Rl => Box::new(RlPlanner::new(
+                Box::new(policies.load(Role::Estimating)?),
+                Box::new(policies.load(Role::Planning)?),
+                sc.formations[f].origin,
+            )),
             PlannerKind::Homing => {
-                let o = sc.formations[f].origin;
                 let rules = HomingRules::new(sc, f);
                 Box::new(RlPlanner::new(
                     Box::new(HomingEstimator(rules.clone())),
                     Box::new(HomingPlanner(rules)),
-                    [o[0], o[1]],
+                    sc.formations[f].origin,
                 ))
             }
         })

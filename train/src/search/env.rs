@@ -8,8 +8,7 @@ use super::SearchTrainConfig;
 use crate::ppo::{Draw, Spread};
 use crate::TrainError;
 use hhma_agents::actor::Actor;
-use hhma_agents::control::{GeometricController, MovingController, PolicyController};
-use hhma_agents::mission::{Crew, Mission};
+use hhma_agents::mission::{moving_controller, Crew, Mission};
 use hhma_agents::planner::RlPlanner;
 use hhma_agents::policy::{MlpPolicy, Policy, Role};
 use hhma_links::rng::stream;
@@ -234,17 +233,10 @@ impl SearchEnv {
         let planner = RlPlanner::new(
             sampler(sh.net_e, slot_e, "train.search.noise.estimating"),
             sampler(sh.net_p, slot_p, "train.search.noise.planning"),
-            [origin[0], origin[1]],
+            origin,
         );
-        let brake = GeometricController {
-            limits: sh.sc.uuv.clone(),
-            dt: sh.sc.mission.dt,
-        };
         let controllers = (0..UUVS_PER_FORMATION)
-            .map(|_| {
-                let c = PolicyController::new(Box::new(moving.clone()), brake.clone());
-                Some(Box::new(c) as Box<dyn MovingController>)
-            })
+            .map(|_| Some(moving_controller(sh.sc, Box::new(moving.clone()))))
             .collect();
         let crew = Crew {
             planner: "rl".into(),
@@ -255,7 +247,7 @@ impl SearchEnv {
         };
         let world_seed = stream(cfg.seed, "train.search.episode", key).next_u64();
         let mut mission = Mission::new(sh.sc, world_seed, crew, false);
-        if let Some(e) = initial_estimate(cfg, key, [origin[0], origin[1]]) {
+        if let Some(e) = initial_estimate(cfg, key, origin) {
             mission.usv_mut(0).set_estimate(e);
         }
         mission
