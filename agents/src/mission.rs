@@ -402,6 +402,7 @@ pub struct Mission {
     usvs: Vec<UsvComputer>,
     uuvs: Vec<UuvComputer>,
     estimates: Vec<Vec<[f64; 4]>>,
+    keys: WireKeys,
 }
 
 impl Mission {
@@ -428,6 +429,7 @@ impl Mission {
             estimates: vec![Vec::new(); usvs.len()],
             usvs,
             uuvs,
+            keys: WireKeys::default(),
         }
     }
 
@@ -496,7 +498,7 @@ impl Mission {
         let delivered = self.ocean.deliver(now);
         let ids = self.ocean.vehicles().to_vec();
         if let Some(tap) = self.ocean.tap() {
-            wire_in(tap, tick, now, &ids, &sensing, &delivered);
+            wire_in(tap, &mut self.keys, (tick, now), &ids, &sensing, &delivered);
         }
         for d in delivered {
             inbox.entry(d.dst).or_default().push((d.src, d.msg));
@@ -518,8 +520,8 @@ impl Mission {
             for o in out.frames {
                 let payload = wire::encode_link(tick, id, &o.msg);
                 if let (Some(tap), Some(link)) = (self.ocean.tap(), link_between(id, o.dst)) {
-                    let key = Key::LinkTx { link, src: id }.to_keyexpr(&in_process_run());
-                    tap.wire(now, &key, &payload, &[]);
+                    let key = self.keys.get(Key::LinkTx { link, src: id });
+                    tap.wire(now, key, &payload, &[]);
                     sent += 1;
                 }
                 self.ocean.submit(id, o.dst, o.msg, payload);
@@ -531,8 +533,8 @@ impl Mission {
                     command: out.command,
                     policy_fallbacks: fallbacks,
                 };
-                let key = Key::Actuators(id).to_keyexpr(&in_process_run());
-                tap.wire(now, &key, &wire::encode_actuators(id, a), &[]);
+                let key = self.keys.get(Key::Actuators(id));
+                tap.wire(now, key, &wire::encode_actuators(id, a), &[]);
             }
             commands.insert(id, out.command);
         }
@@ -551,9 +553,28 @@ impl Mission {
     }
 }
 
-/// The run name of the keys an in-process [`Tap`] is shown.
-fn in_process_run() -> Run {
-    Run::new("in-process").expect("a valid run name")
+/// The keys an in-process [`Tap`] is shown, in the run named `in-process`,
+/// each formatted once: formatting them anew for every message cost the
+/// recorded loop more than the recording itself.
+struct WireKeys {
+    run: Run,
+    text: HashMap<Key, String>,
+}
+
+impl Default for WireKeys {
+    fn default() -> Self {
+        WireKeys {
+            run: Run::new("in-process").expect("a valid run name"),
+            text: HashMap::new(),
+        }
+    }
+}
+
+impl WireKeys {
+    fn get(&mut self, key: Key) -> &str {
+        let run = &self.run;
+        self.text.entry(key).or_insert_with(|| key.to_keyexpr(run))
+    }
 }
 
 /// Shows `tap` the wire traffic into the computers at the start of `tick`:
@@ -561,19 +582,18 @@ fn in_process_run() -> Run {
 /// the order the Zenoh sim publishes them.
 fn wire_in(
     tap: &mut dyn Tap,
-    tick: u64,
-    now: f64,
+    keys: &mut WireKeys,
+    (tick, now): (u64, f64),
     ids: &[VehicleId],
     sensing: &Sensing,
     delivered: &[Delivered],
 ) {
-    let run = in_process_run();
     for d in delivered {
         let key = Key::LinkRx {
             link: d.link,
             dst: d.dst,
         };
-        tap.wire(now, &key.to_keyexpr(&run), &d.payload, &[]);
+        tap.wire(now, keys.get(key), &d.payload, &[]);
     }
     for (id, sensors) in ids.iter().filter_map(|&id| Some((id, sensing.of(id)?))) {
         let payload = wire::encode(&wire::Envelope {
@@ -581,7 +601,7 @@ fn wire_in(
             sender: id,
             body: sensors.into(),
         });
-        tap.wire(now, &Key::Sensors(id).to_keyexpr(&run), &payload, &[]);
+        tap.wire(now, keys.get(Key::Sensors(id)), &payload, &[]);
     }
 }
 

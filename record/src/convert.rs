@@ -19,7 +19,8 @@ use hhma_links::{Link, VehicleId};
 use hhma_sim::config::{GeoConfig, Scenario};
 use hhma_sim::sonar::SonarConfig;
 use hhma_sim::world::{Snapshot, UUVS_PER_FORMATION};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
+use std::sync::Arc;
 
 /// The frame every pose and scene entity is in: the scenario's earth frame
 /// (x east, y north, z up, metres from `geo`'s origin).
@@ -59,10 +60,14 @@ pub enum Event {
 /// writer first meets it.
 pub type Describe = fn() -> (Option<Schema>, String);
 
+/// A topic's name, shared by every message on it: built once per topic, not
+/// once per message.
+pub type Topic = Arc<str>;
+
 /// One message to log.
 #[derive(Clone, Debug)]
 pub struct Message {
-    pub topic: String,
+    pub topic: Topic,
     /// Sim time, ns from the episode's start.
     pub time: u64,
     pub describe: Describe,
@@ -82,7 +87,7 @@ pub fn nanos(t: f64) -> u64 {
     (t.max(0.0) * 1e9).round() as u64
 }
 
-fn encoded<T: Encode>(topic: String, time: u64, msg: &T) -> Message {
+fn encoded<T: Encode>(topic: Topic, time: u64, msg: &T) -> Message {
     let mut data = Vec::with_capacity(msg.encoded_len().unwrap_or(64));
     msg.encode(&mut data)
         .expect("a Vec grows to fit any message");
@@ -94,9 +99,9 @@ fn encoded<T: Encode>(topic: String, time: u64, msg: &T) -> Message {
     }
 }
 
-fn json(topic: &str, time: u64, value: &impl serde::Serialize) -> Message {
+fn json(topic: Topic, time: u64, value: &impl serde::Serialize) -> Message {
     Message {
-        topic: topic.to_string(),
+        topic,
         time,
         describe: describe_json,
         data: serde_json::to_vec(value).expect("plain data serialises to JSON"),
@@ -119,14 +124,10 @@ pub struct Converter {
     globes: BTreeMap<u8, [f32; 4]>,
     mtps: BTreeMap<VehicleId, Vec<[f32; 3]>>,
     last_time: u64,
+    topics: HashMap<(Option<VehicleId>, &'static str), Topic>,
 }
 
 type Vec3 = [f64; 3];
-
-/// The topic of vehicle `v`'s `what` (`/f0/uuv1/pose`).
-pub fn topic(v: VehicleId, what: &str) -> String {
-    format!("/{v}/{what}")
-}
 
 fn point(p: Vec3) -> Point3 {
     Point3 {
@@ -270,7 +271,20 @@ impl Converter {
             globes: BTreeMap::new(),
             mtps: BTreeMap::new(),
             last_time: 0,
+            topics: HashMap::new(),
         }
+    }
+
+    /// Vehicle `v`'s topic `what` (`/f0/uuv1/pose`), or with no vehicle the
+    /// topic `what` itself (`/scene`).
+    fn topic(&mut self, v: Option<VehicleId>, what: &'static str) -> Topic {
+        self.topics
+            .entry((v, what))
+            .or_insert_with(|| match v {
+                Some(v) => format!("/{v}/{what}").into(),
+                None => what.into(),
+            })
+            .clone()
     }
 
     /// The messages `event` stands for, appended to `out`.
@@ -292,7 +306,7 @@ impl Converter {
                 };
                 let time = nanos(time);
                 out.push(encoded(
-                    "/links/frames".into(),
+                    self.topic(None, "/links/frames"),
                     time,
                     &LinkFrame {
                         link: link.as_str().into(),
@@ -313,7 +327,7 @@ impl Converter {
                 payload,
                 attachment,
             } => out.push(encoded(
-                "/wire".into(),
+                self.topic(None, "/wire"),
                 nanos(time),
                 &WireMessage {
                     key,
@@ -321,7 +335,9 @@ impl Converter {
                     attachment: attachment.into(),
                 },
             )),
-            Event::Finished(result) => out.push(json("/episode", self.last_time, &*result)),
+            Event::Finished(result) => {
+                out.push(json(self.topic(None, "/episode"), self.last_time, &*result))
+            }
         }
     }
 
@@ -341,7 +357,7 @@ impl Converter {
             LinkMsg::Summary(s) => {
                 self.globes.insert(s.formation, s.estimate);
                 if delivered {
-                    out.push(json("/hcc/summary", time, &s));
+                    out.push(json(self.topic(None, "/hcc/summary"), time, &s));
                 }
             }
             LinkMsg::Mtp(m) => {
@@ -351,7 +367,7 @@ impl Converter {
             LinkMsg::Report(r) if delivered => {
                 let p = [r.pose[0], r.pose[1], r.pose[2]].map(f64::from);
                 out.push(encoded(
-                    topic(src, "pose/reported"),
+                    self.topic(Some(src), "pose/reported"),
                     time,
                     &PoseInFrame {
                         timestamp: stamp(time),
@@ -360,7 +376,9 @@ impl Converter {
                     },
                 ));
             }
-            LinkMsg::Override(o) if delivered => out.push(json("/hcc/override", time, &o)),
+            LinkMsg::Override(o) if delivered => {
+                out.push(json(self.topic(None, "/hcc/override"), time, &o))
+            }
             _ => {}
         }
     }
@@ -407,7 +425,7 @@ impl Converter {
         }
         for (v, p, yaw, pitch) in &vehicles {
             out.push(encoded(
-                topic(*v, "pose"),
+                self.topic(Some(*v), "pose"),
                 time,
                 &PoseInFrame {
                     timestamp: stamp(time),
@@ -417,7 +435,7 @@ impl Converter {
             ));
             let [latitude, longitude] = self.geo.lat_lon([p[0], p[1]]);
             out.push(encoded(
-                topic(*v, "fix"),
+                self.topic(Some(*v), "fix"),
                 time,
                 &LocationFix {
                     timestamp: stamp(time),
@@ -454,7 +472,7 @@ impl Converter {
             ));
         }
         out.push(encoded(
-            "/scene".into(),
+            self.topic(None, "/scene"),
             time,
             &SceneUpdate {
                 entities: scene,
@@ -465,7 +483,7 @@ impl Converter {
             if kappa[0] > 0.5 {
                 let d = [1, 2, 3].map(|j| kappa[j] - snap.target[j - 1]);
                 out.push(encoded(
-                    "/sonar/detections".into(),
+                    self.topic(None, "/sonar/detections"),
                     time,
                     &SonarDetection {
                         uuv: uuv_id(k).to_string(),

@@ -134,18 +134,18 @@ impl LiveView {
     /// clients the sim time when [`TIME_EVERY`] has passed.
     pub(crate) fn log(&mut self, out: &[Message]) {
         for m in out {
-            let channel = match self.channels.get(&m.topic) {
+            let channel = match self.channels.get(&*m.topic) {
                 Some(c) => c,
                 None => {
                     let (schema, encoding) = (m.describe)();
                     let built = self
                         .ctx
-                        .channel_builder(m.topic.as_str())
+                        .channel_builder(&*m.topic)
                         .schema(schema)
                         .message_encoding(encoding)
                         .build_raw();
                     match built {
-                        Ok(c) => self.channels.entry(m.topic.clone()).or_insert(c),
+                        Ok(c) => self.channels.entry(m.topic.to_string()).or_insert(c),
                         Err(e) => {
                             tracing::warn!("live view: no channel for {}: {e}", m.topic);
                             continue;

@@ -6,7 +6,7 @@
 //! written whole before the next begins, so a file whose writer was killed
 //! reads up to its last closed chunk (docs/architecture.md#recording).
 
-use crate::convert::{Converter, Event, Message};
+use crate::convert::{Converter, Event, Message, Topic};
 use crate::live::LiveView;
 use crate::run_info::{RunInfo, METADATA};
 use hhma_agents::mission::EpisodeResult;
@@ -18,7 +18,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
+use std::sync::mpsc::{self, Receiver, SyncSender};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
@@ -27,9 +27,15 @@ use std::thread::JoinHandle;
 /// compress well.
 pub const FLUSH_TICKS: u64 = 10;
 
-/// Events the queue holds before the tap starts dropping (about 20 per tick
-/// of the paper scenario: several hundred ticks of slack).
-pub const QUEUE: usize = 16_384;
+/// Batches the queue holds before the tap starts dropping: a batch is a tick
+/// (or [`BATCH`] events), so this is several hundred ticks of slack.
+pub const QUEUE: usize = 512;
+
+/// Events a tap gathers before it hands them over when no tick closes the
+/// batch first (`hhma record` sees only the wire, never a tick). One send per
+/// tick instead of one per event: a send wakes the writer thread, and that
+/// wake-up cost more than the conversion did.
+pub const BATCH: usize = 64;
 
 /// A recording that could not be made, naming its file when it has one.
 #[derive(Debug, thiserror::Error)]
@@ -66,7 +72,7 @@ pub struct RecordStats {
 /// and the live view, whichever it has.
 pub struct Recorder {
     file: Option<PathBuf>,
-    tx: SyncSender<Event>,
+    tx: SyncSender<Vec<Event>>,
     dropped: Arc<AtomicU64>,
     thread: JoinHandle<Outputs>,
 }
@@ -131,6 +137,7 @@ impl Recorder {
             tx: self.tx.clone(),
             dropped: self.dropped.clone(),
             full,
+            batch: Vec::with_capacity(BATCH),
         })
     }
 
@@ -191,38 +198,59 @@ pub enum WhenFull {
 }
 
 /// The mission loop's end: copies what it is shown into owned [`Event`]s and
-/// hands them to the queue, counting what does not get in.
+/// hands them to the queue a batch at a time, counting what does not get in.
 struct QueueTap {
-    tx: SyncSender<Event>,
+    tx: SyncSender<Vec<Event>>,
     dropped: Arc<AtomicU64>,
     full: WhenFull,
+    batch: Vec<Event>,
 }
 
 impl QueueTap {
-    fn send(&self, event: Event) {
+    /// Adds `event` to the batch; a tick, the episode's end or a full batch
+    /// hands it over.
+    fn push(&mut self, event: Event) {
+        let closes = matches!(event, Event::Tick { .. } | Event::Finished(_));
+        self.batch.push(event);
+        if closes || self.batch.len() >= BATCH {
+            self.flush();
+        }
+    }
+
+    fn flush(&mut self) {
+        if self.batch.is_empty() {
+            return;
+        }
+        let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
+        let n = batch.len() as u64;
         let sent = match self.full {
-            WhenFull::Drop => match self.tx.try_send(event) {
-                Ok(()) => true,
-                Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => false,
-            },
-            WhenFull::Wait => self.tx.send(event).is_ok(),
+            WhenFull::Drop => self.tx.try_send(batch).is_ok(),
+            WhenFull::Wait => self.tx.send(batch).is_ok(),
         };
         if !sent {
-            self.dropped.fetch_add(1, Ordering::Relaxed);
+            self.dropped.fetch_add(n, Ordering::Relaxed);
         }
+    }
+}
+
+/// A tap dropped before its episode finished (a stopped recorder, a killed
+/// run) still hands over what it gathered.
+impl Drop for QueueTap {
+    fn drop(&mut self) {
+        self.flush();
     }
 }
 
 impl Tap for QueueTap {
     fn sensed(&mut self, snapshot: &Snapshot, sensing: &Sensing) {
-        self.send(Event::Tick {
+        self.push(Event::Tick {
             snapshot: snapshot.clone(),
             sonar: sensing.uuvs.iter().map(|u| u.kappa).collect(),
         });
     }
 
     fn frame(&mut self, f: &FrameFate<'_>) {
-        self.send(Event::Frame {
+        self.push(Event::Frame {
             link: f.link,
             src: f.src,
             dst: f.dst,
@@ -234,7 +262,7 @@ impl Tap for QueueTap {
     }
 
     fn wire(&mut self, time: f64, key: &str, payload: &[u8], attachment: &[u8]) {
-        self.send(Event::Wire {
+        self.push(Event::Wire {
             time,
             key: key.to_string(),
             payload: payload.to_vec(),
@@ -248,15 +276,15 @@ impl Tap for QueueTap {
         result.trace = Vec::new();
         result.detections = Vec::new();
         result.estimates = Vec::new();
-        self.send(Event::Finished(Box::new(result)));
+        self.push(Event::Finished(Box::new(result)));
     }
 }
 
 /// The conversion thread: converts each event once and hands its messages
 /// to every output, until the queue closes.
-fn convert(mut conv: Converter, rx: Receiver<Event>, mut outputs: Outputs) -> Outputs {
+fn convert(mut conv: Converter, rx: Receiver<Vec<Event>>, mut outputs: Outputs) -> Outputs {
     let mut out: Vec<Message> = Vec::new();
-    for event in rx {
+    for event in rx.into_iter().flatten() {
         let tick = matches!(event, Event::Tick { .. });
         conv.convert(event, &mut out);
         if let Some(f) = &mut outputs.file {
@@ -277,7 +305,7 @@ fn convert(mut conv: Converter, rx: Receiver<Event>, mut outputs: Outputs) -> Ou
 /// ticks and, after its first failed write, only counts what it loses.
 struct McapFile {
     w: mcap::Writer<BufWriter<File>>,
-    channels: HashMap<String, (u16, u32)>,
+    channels: HashMap<Topic, (u16, u32)>,
     schemas: HashMap<String, u16>,
     written: u64,
     ticks: u64,
