@@ -3,8 +3,9 @@
 //! recording of the Zenoh sim); `--policy` re-drives a vehicle's computer on
 //! its recorded inputs (its outputs equal the recorded ones) and measures
 //! another policy against the recorded one; re-publishing hands an outside
-//! recorder every `/wire` message; and files that are not, or no longer,
-//! replayable get one line naming the file and what was expected.
+//! recorder every `/wire` message, but never into a run that is live; and
+//! files that are not, or no longer, replayable get one line naming the file
+//! and what was expected.
 
 mod common;
 
@@ -364,6 +365,37 @@ fn republishing_hands_an_outside_recorder_every_wire_message() {
         "{}",
         stderr(&o)
     );
+}
+
+/// A replay into a run whose sim is live (here: another replay holding its
+/// token) is refused with one line naming the run, before it publishes.
+#[test]
+fn republishing_into_a_live_run_is_refused() {
+    let dir = scratch("live-run");
+    let file = dir.join("ep.mcap");
+    record(&file, 6, &[]);
+    let ep = free_endpoint();
+    let bin = env!("CARGO_BIN_EXE_hhma");
+    // Nobody subscribes: this one holds the run's token for its 30 s wait.
+    let mut first = spawn(bin, &["replay", file.to_str().unwrap(), "--listen", &ep]);
+    first.lines.recv_timeout(Duration::from_secs(60)).unwrap();
+    let o = hhma(&[
+        "replay",
+        file.to_str().unwrap(),
+        "--listen",
+        &free_endpoint(),
+        "--connect",
+        &ep,
+    ]);
+    first.child.kill().unwrap();
+    first.child.wait().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("run in-process is live") && err.contains("--run"),
+        "{err}"
+    );
+    assert!(!stdout(&o).contains("published"), "{}", stdout(&o));
 }
 
 /// `hhma eval --record DIR` writes one replayable file per episode, each of

@@ -31,6 +31,9 @@ const DRAIN: Duration = Duration::from_secs(1);
 /// How long the replay waits for a first subscriber before it plays anyway.
 const WAIT_SUBSCRIBER: Duration = Duration::from_secs(30);
 
+/// How long the replay asks the network whether its run already has a sim.
+const PROBE_RUN: Duration = Duration::from_millis(500);
+
 /// Publishes `rec`'s wire traffic, then leaves.
 ///
 /// # Errors
@@ -49,6 +52,7 @@ pub async fn run(rec: &Recording, o: Options) -> Result<()> {
     let mut stop = signal::stop_on_signals()?;
     let session = session::open(cfg, "hhma replay").await?;
     let alive = Key::SimAlive.to_keyexpr(&to);
+    refuse_a_live_run(&session, &to, &alive).await?;
     let token = session
         .liveliness()
         .declare_token(alive.clone())
@@ -117,4 +121,25 @@ pub async fn run(rec: &Recording, o: Options) -> Result<()> {
         .close()
         .await
         .map_err(|e| anyhow::anyhow!("closing the Zenoh session: {e}"))
+}
+
+/// Refuses to publish into run `to` when a sim (or another replay) already
+/// holds its liveliness token `alive`: the agents, recorders and viewers of
+/// that run would hear two episodes at once.
+async fn refuse_a_live_run(session: &zenoh::Session, to: &Run, alive: &str) -> Result<()> {
+    let replies = session
+        .liveliness()
+        .get(alive)
+        .timeout(PROBE_RUN)
+        .await
+        .map_err(|e| anyhow::anyhow!("asking Zenoh for the token '{alive}': {e}"))?;
+    while let Ok(reply) = replies.recv_async().await {
+        if reply.result().is_ok() {
+            return Err(usage(format!(
+                "run {to} is live: a sim already holds '{alive}', and a replay into it \
+                 would mix two episodes; name another run with --run"
+            )));
+        }
+    }
+    Ok(())
 }

@@ -30,9 +30,12 @@ pub const FRAME: &str = "world";
 /// to the writer thread.
 #[derive(Clone, Debug)]
 pub enum Event {
-    /// One tick's true state and each UUV's sonar reading κ (vehicle order).
+    /// One tick's true state, the UAV's heading (rad, counter-clockwise from
+    /// east: the snapshot has only its position) and each UUV's sonar
+    /// reading κ (vehicle order).
     Tick {
         snapshot: Snapshot,
+        uav_heading: f64,
         sonar: Vec<[f64; 4]>,
     },
     /// A frame whose fate is decided.
@@ -290,7 +293,11 @@ impl Converter {
     /// The messages `event` stands for, appended to `out`.
     pub fn convert(&mut self, event: Event, out: &mut Vec<Message>) {
         match event {
-            Event::Tick { snapshot, sonar } => self.tick(&snapshot, &sonar, out),
+            Event::Tick {
+                snapshot,
+                uav_heading,
+                sonar,
+            } => self.tick(&snapshot, uav_heading, &sonar, out),
             Event::Frame {
                 link,
                 src,
@@ -383,11 +390,17 @@ impl Converter {
         }
     }
 
-    fn tick(&mut self, snap: &Snapshot, sonar: &[[f64; 4]], out: &mut Vec<Message>) {
+    fn tick(
+        &mut self,
+        snap: &Snapshot,
+        uav_heading: f64,
+        sonar: &[[f64; 4]],
+        out: &mut Vec<Message>,
+    ) {
         let time = nanos(snap.time);
         self.last_time = time;
         let mut vehicles: Vec<(VehicleId, Vec3, f64, f64)> =
-            vec![(VehicleId::Uav, snap.uav, 0.0, 0.0)];
+            vec![(VehicleId::Uav, snap.uav, uav_heading, 0.0)];
         for (f, usv) in snap.usvs.iter().enumerate() {
             vehicles.push((
                 VehicleId::Usv { f: f as u8 },

@@ -12,7 +12,7 @@ use crate::convert::Message;
 use foxglove::websocket::Capability;
 use foxglove::WebSocketServerHandle;
 use foxglove::{Context, FoxgloveError, PartialMetadata, RawChannel, WebSocketServer};
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::net::{IpAddr, SocketAddr, TcpListener};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -67,6 +67,9 @@ pub struct LiveView {
     ctx: Arc<Context>,
     server: WebSocketServerHandle,
     channels: HashMap<String, Arc<RawChannel>>,
+    /// Topics whose channel could not be built: warned about once, then
+    /// skipped without a retry per message.
+    refused: HashSet<String>,
     /// The latest sim time logged (ns), and when clients were last told it.
     latest: u64,
     told: Option<Instant>,
@@ -109,6 +112,7 @@ impl LiveView {
             ctx,
             server,
             channels: HashMap::new(),
+            refused: HashSet::new(),
             latest: 0,
             told: None,
             messages: 0,
@@ -136,6 +140,7 @@ impl LiveView {
         for m in out {
             let channel = match self.channels.get(&*m.topic) {
                 Some(c) => c,
+                None if self.refused.contains(&*m.topic) => continue,
                 None => {
                     let (schema, encoding) = (m.describe)();
                     let built = self
@@ -147,7 +152,11 @@ impl LiveView {
                     match built {
                         Ok(c) => self.channels.entry(m.topic.to_string()).or_insert(c),
                         Err(e) => {
-                            tracing::warn!("live view: no channel for {}: {e}", m.topic);
+                            tracing::warn!(
+                                "live view: no channel for {}: {e}; its messages are not served",
+                                m.topic
+                            );
+                            self.refused.insert(m.topic.to_string());
                             continue;
                         }
                     }

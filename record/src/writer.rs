@@ -245,6 +245,7 @@ impl Tap for QueueTap {
     fn sensed(&mut self, snapshot: &Snapshot, sensing: &Sensing) {
         self.push(Event::Tick {
             snapshot: snapshot.clone(),
+            uav_heading: sensing.uav.heading,
             sonar: sensing.uuvs.iter().map(|u| u.kappa).collect(),
         });
     }
