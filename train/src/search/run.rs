@@ -18,6 +18,7 @@ use hhma_sim::config::{Motion, Scenario};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::Instant;
 
@@ -374,16 +375,24 @@ pub fn train(
     let curve = |f: fn(&SearchIterStats) -> Option<f64>| {
         report::points(&history, |h| (h.estimating.steps, f(h)))
     };
+    let title = if cfg.clone_steps > 0 {
+        "estimating π^E and planning π^P (cloning the homing rules, then MPRL/IPPO)"
+    } else {
+        "estimating π^E and planning π^P (MPRL/IPPO from scratch)"
+    };
     report::write_record(
         out,
         &rep,
         &card_md(&rep),
         &curves_csv(&history),
-        "estimating π^E and planning π^P (cloning the homing rules, then MPRL/IPPO)",
+        title,
         &[
             ("π^E episode return", curve(|h| h.estimating.mean_return)),
             ("π^P episode return", curve(|h| h.planning.mean_return)),
-            ("search success rate", curve(|h| h.estimating.success_rate)),
+            (
+                "success rate, last 100 episodes",
+                rolling_success(&history, SUCCESS_WINDOW),
+            ),
         ],
         (cfg.clone_steps > 0).then_some((cfg.clone_steps as f64, "cloning → MPRL")),
     )?;
@@ -421,6 +430,36 @@ pub fn evaluate(
         mean_search_time: (!wins.is_empty()).then(|| wins.iter().sum::<f64>() / wins.len() as f64),
         policy_fallbacks: results.iter().map(|r| r.policy_fallbacks).sum(),
     })
+}
+
+/// Episodes the plotted success rate is a mean over. One or two episodes end
+/// in a 640-step rollout, so a rate per iteration only flickers between 0,
+/// ½ and 1 and hides the trend.
+const SUCCESS_WINDOW: u64 = 100;
+
+/// The success rate over the last `window` (or more: whole iterations)
+/// episodes that ended, at each iteration where one ended.
+fn rolling_success(history: &[SearchIterStats], window: u64) -> Vec<(f64, f64)> {
+    let mut kept: VecDeque<(u64, f64)> = VecDeque::new();
+    let (mut episodes, mut wins) = (0u64, 0.0);
+    let mut points = Vec::new();
+    for e in history.iter().map(|h| &h.estimating) {
+        let Some(rate) = e.success_rate.filter(|_| e.episodes > 0) else {
+            continue;
+        };
+        let won = rate * e.episodes as f64;
+        kept.push_back((e.episodes, won));
+        (episodes, wins) = (episodes + e.episodes, wins + won);
+        while let Some(&(n, w)) = kept.front() {
+            if episodes - n < window {
+                break;
+            }
+            kept.pop_front();
+            (episodes, wins) = (episodes - n, wins - w);
+        }
+        points.push((e.steps as f64, wins / episodes as f64));
+    }
+    points
 }
 
 fn curves_csv(history: &[SearchIterStats]) -> String {
@@ -498,5 +537,42 @@ pub fn progress_bar(total_steps: u64) -> impl FnMut(&SearchIterStats) {
             report::figure(s.mean_search_time, 1.0)
         );
         report::advance(&bar, s.estimating.steps, msg);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn iteration(steps: u64, episodes: u64, success_rate: Option<f64>) -> SearchIterStats {
+        SearchIterStats {
+            estimating: IterStats {
+                steps,
+                episodes,
+                success_rate,
+                ..IterStats::default()
+            },
+            ..SearchIterStats::default()
+        }
+    }
+
+    /// The plotted rate is over the last whole iterations holding at least
+    /// the window's episodes; iterations where none ended draw no point.
+    #[test]
+    fn rolling_success_averages_over_the_last_episodes() {
+        let history = [
+            iteration(10, 2, Some(1.0)),
+            iteration(20, 0, None),
+            iteration(30, 2, Some(0.0)),
+            iteration(40, 1, Some(1.0)),
+            iteration(50, 3, Some(0.0)),
+        ];
+        let pts = rolling_success(&history, 3);
+        let expect = [(10.0, 1.0), (30.0, 0.5), (40.0, 1.0 / 3.0), (50.0, 0.0)];
+        assert_eq!(pts.len(), expect.len(), "{pts:?}");
+        for (p, e) in pts.iter().zip(expect) {
+            assert_eq!(p.0, e.0);
+            assert!((p.1 - e.1).abs() < 1e-12, "{pts:?}");
+        }
     }
 }
