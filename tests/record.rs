@@ -244,6 +244,18 @@ fn the_standalone_recorder_hears_what_the_sim_recorded() {
     let mut rec = rec;
     let status = common::nodes::wait(&mut rec.child, Duration::from_secs(30));
     assert!(status.success(), "{status}");
+    // Its last line says what it wrote, lost and heard late.
+    let said = rec.lines.iter().last().unwrap_or_default();
+    let count = |what: &str| -> u64 {
+        let (before, _) = said.split_once(what).expect(&said);
+        before.rsplit(' ').next().unwrap().parse().expect(&said)
+    };
+    let written = count(" messages,");
+    assert_eq!(count(" dropped (writer queue full)"), 0, "{said}");
+    assert!(
+        count(" late (older than a tick already heard)") <= written,
+        "{said}"
+    );
     let (Some(a), Some(b)) = (read(&inside, "complete"), read(&outside, "complete")) else {
         return;
     };

@@ -43,7 +43,7 @@ pub async fn run(args: RecordArgs) -> Result<()> {
     let cfg = session::config(&args.zenoh, WhatAmI::Client, None)?;
     let session = tokio::select! {
         s = session::open(cfg, "hhma record") => s?,
-        _ = signal::stopped(&mut stop) => return finish(recorder, &args),
+        _ = signal::stopped(&mut stop) => return finish(recorder, &args, 0),
     };
     let (tx, mut rx) = inbox::Inbox::new();
     let sim_alive = Key::SimAlive.to_keyexpr(&run);
@@ -55,6 +55,9 @@ pub async fn run(args: RecordArgs) -> Result<()> {
     println!("recording {} to {}", run.all(), args.out.display());
     let mut tap = recorder.tap(hhma_record::WhenFull::Drop);
     let (dt, mut time, mut seen) = (sc.mission.dt, 0.0, false);
+    // Messages whose tick is older than one already heard: Zenoh delivers
+    // each publisher's samples in order, not the run's as a whole.
+    let (mut newest, mut late) = (0u64, 0u64);
     loop {
         let m = tokio::select! {
             m = rx.recv() => m,
@@ -68,6 +71,8 @@ pub async fn run(args: RecordArgs) -> Result<()> {
             }) => {
                 if let Ok(env) = wire::decode(&payload) {
                     time = env.tick as f64 * dt;
+                    late += u64::from(env.tick < newest);
+                    newest = newest.max(env.tick);
                 }
                 tap.wire(time, &key, &payload, attachment.as_deref().unwrap_or(&[]));
             }
@@ -90,14 +95,17 @@ pub async fn run(args: RecordArgs) -> Result<()> {
     if shed > 0 {
         tracing::warn!("{shed} messages shed: the recorder's inbox was full");
     }
-    finish(recorder, &args)
+    finish(recorder, &args, late)
 }
 
-fn finish(recorder: Recorder, args: &RecordArgs) -> Result<()> {
+/// Closes the file and says what it holds, what it lost, and how many
+/// messages came `late` (stamped with a tick older than one already heard;
+/// written all the same, at their own tick).
+fn finish(recorder: Recorder, args: &RecordArgs, late: u64) -> Result<()> {
     // Made with a file, so it has its stats.
     let s = recorder.finish()?.file.unwrap_or_default();
     println!(
-        "recorded {}: {} messages, {} bytes, {} dropped (writer queue full)",
+        "recorded {}: {} messages, {} bytes, {} dropped (writer queue full), {late} late (older than a tick already heard)",
         args.out.display(),
         s.messages,
         s.bytes,
