@@ -28,6 +28,7 @@ cells=(
     "two-formations.toml|--config configs/two-formations.toml"
     "sonar 40 m|--set sonar.range=40"
     "sonar 80 m|--set sonar.range=80"
+    "drift 0.25 m/s|--set target.drift_speed=0.25"
     "drift 0.5 m/s|--set target.drift_speed=0.5"
     "drift 1 m/s|--set target.drift_speed=1"
     "links lossy|--links lossy"

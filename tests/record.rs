@@ -298,3 +298,57 @@ fn the_standalone_recorder_hears_what_the_sim_recorded() {
     // The last tick's state goes on no wire: the episode ends there.
     assert_eq!(u(&b["last"]), (ticks - 1) * 1_000_000_000);
 }
+
+/// scripts/time-split.py reads the files of `hhma eval --record`: it counts
+/// the episodes the eval found, and splits their mean search time at the
+/// first detection.
+#[test]
+fn time_split_reads_the_recordings_of_an_eval() {
+    let Some(python) = interpreter::python(root()) else {
+        println!("SKIPPED: no Python interpreter (.venv/bin/python or python3) to run scripts/time-split.py");
+        return;
+    };
+    let dir = scratch("time-split");
+    let (rec, out) = (dir.join("rec"), dir.join("out"));
+    let o = hhma(&[
+        "eval",
+        "--planner",
+        "rl",
+        "--episodes",
+        "3",
+        "--seed",
+        "21",
+        "--max-time",
+        "1000",
+        "--record",
+        rec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let eval: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("eval.json")).unwrap()).unwrap();
+    let rl = &eval["planners"][0];
+    let found = (rl["success_rate"].as_f64().unwrap() * 3.0).round() as u64;
+    assert!(found > 0, "{rl}");
+    let o = std::process::Command::new(&python)
+        .arg(root().join("scripts/time-split.py"))
+        .arg(&rec)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let said = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(said.contains(&format!(": {found} of 3 found")), "{said}");
+    let number = |after: &str| -> f64 {
+        let (_, rest) = said.split_once(after).expect(&said);
+        rest.split(' ').next().unwrap().parse().expect(&said)
+    };
+    let (search, first, rest) = (
+        number("; search "),
+        number("; first detection "),
+        number("; detection to find "),
+    );
+    let mean = rl["mean_success_time_s"].as_f64().unwrap();
+    assert!((search - mean).abs() < 0.05, "{said} vs {mean}");
+    assert!((first + rest - search).abs() < 0.15 && first > 0.0, "{said}");
+}
