@@ -585,3 +585,39 @@ fn run_writes_each_process_log_to_its_own_file() {
     }
     assert!(String::from_utf8_lossy(&out.stdout).contains("digest:"));
 }
+
+/// MPRL trains on a scenario of several formations (each USV a sample of the
+/// same two policies, each formation cloning its own homing rules),
+/// deterministically like one.
+#[test]
+fn search_training_takes_every_formation_of_a_scenario() {
+    let d = scratch("train-two");
+    let run = |out: &str| {
+        let out = d.join(out);
+        assert_ok(&hhma(&[
+            "train",
+            "search",
+            "--config",
+            "configs/two-formations.toml",
+            "--steps",
+            "2048",
+            "--envs",
+            "2",
+            "--eval-episodes",
+            "2",
+            "--clone-steps",
+            "1024",
+            "--out",
+            out.to_str().unwrap(),
+        ]));
+        out
+    };
+    let (a, b) = (run("a"), run("b"));
+    for f in ["estimating.onnx", "planning.onnx"] {
+        let bytes = std::fs::read(a.join(f)).unwrap();
+        assert_eq!(bytes, std::fs::read(b.join(f)).unwrap(), "{f}");
+    }
+    let card: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(a.join("card.json")).unwrap()).unwrap();
+    assert_eq!(card["eval"]["episodes"], 2);
+}

@@ -350,5 +350,8 @@ fn time_split_reads_the_recordings_of_an_eval() {
     );
     let mean = rl["mean_success_time_s"].as_f64().unwrap();
     assert!((search - mean).abs() < 0.05, "{said} vs {mean}");
-    assert!((first + rest - search).abs() < 0.15 && first > 0.0, "{said}");
+    assert!(
+        (first + rest - search).abs() < 0.15 && first > 0.0,
+        "{said}"
+    );
 }

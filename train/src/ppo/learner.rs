@@ -79,33 +79,40 @@ pub(crate) struct Segment {
     pub done: Vec<bool>,
     /// V of the state after each environment's last step.
     pub last_value: Vec<f32>,
+    /// Which of a [`Teacher`]'s rules labels these rows (MPRL: the formation
+    /// whose USV made them; 0 where there is one).
+    pub group: usize,
 }
 
 /// A rule's action (physical units) for one observation row.
 pub(crate) type Rule = Box<dyn Fn(&[f32]) -> Vec<f32> + Send + Sync>;
 
-/// The rule a learner clones, with the widths and bounds of its role.
+/// The rules a learner clones, one per [`Segment::group`] (the homing rules
+/// read the scenario's prior, which differs per formation), with the widths
+/// and bounds of its role.
 pub(crate) struct Teacher {
-    pub rule: Rule,
+    pub rules: Vec<Rule>,
     pub obs_dim: usize,
     pub low: &'static [f32],
     pub high: &'static [f32],
 }
 
 impl Teacher {
-    /// The rule's actions for `obs` rows as fractions of the action range.
-    fn targets(&self, obs: &[f32]) -> Result<Tensor> {
+    /// The rules' actions for every segment's rows, in order, as fractions
+    /// of the action range.
+    fn targets(&self, segments: &[Segment]) -> Result<Tensor> {
         let (low, high) = (self.low, self.high);
-        let target: Vec<f32> = obs
-            .chunks(self.obs_dim)
-            .flat_map(|o| {
-                let a = (self.rule)(o);
-                (0..a.len())
-                    .map(|k| (a[k] - low[k]) / (high[k] - low[k]))
-                    .collect::<Vec<_>>()
-            })
-            .collect();
-        tensor(&target, obs.len() / self.obs_dim)
+        let mut target = Vec::new();
+        let mut rows = 0;
+        for s in segments {
+            let rule = &self.rules[s.group];
+            for o in s.obs.chunks(self.obs_dim) {
+                let a = rule(o);
+                target.extend((0..a.len()).map(|k| (a[k] - low[k]) / (high[k] - low[k])));
+                rows += 1;
+            }
+        }
+        tensor(&target, rows)
     }
 }
 
@@ -252,7 +259,7 @@ impl Learner {
                 cfg,
                 &mut self.shuffle,
                 &samples,
-                &t.targets(&obs)?,
+                &t.targets(segments)?,
                 stats,
             ),
             None => {
@@ -288,5 +295,42 @@ impl Learner {
     pub fn load(&mut self, params: &[Vec<f32>], adam: &AdamState) -> Result<()> {
         load_vars(&self.net.vars(), params)?;
         self.adam.load(adam)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn segment(obs: Vec<f32>, group: usize) -> Segment {
+        Segment {
+            obs,
+            critic: Vec::new(),
+            z: Vec::new(),
+            logp: Vec::new(),
+            value: Vec::new(),
+            reward: Vec::new(),
+            done: Vec::new(),
+            last_value: Vec::new(),
+            group,
+        }
+    }
+
+    /// Each segment's rows are labelled by its own group's rule (formation
+    /// 1's samples by formation 1's homing rules), in the segments' order.
+    #[test]
+    fn each_segment_is_labelled_by_its_groups_rule() {
+        let teacher = Teacher {
+            rules: vec![
+                Box::new(|o: &[f32]| vec![o[0]]),
+                Box::new(|o: &[f32]| vec![-o[0]]),
+            ],
+            obs_dim: 1,
+            low: &[-10.0],
+            high: &[10.0],
+        };
+        let segments = [segment(vec![2.0, 4.0], 0), segment(vec![2.0], 1)];
+        let t: Vec<Vec<f32>> = teacher.targets(&segments).unwrap().to_vec2().unwrap();
+        assert_eq!(t, [[0.6], [0.7], [0.4]]);
     }
 }

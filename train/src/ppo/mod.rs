@@ -38,7 +38,7 @@ mod learner;
 mod update;
 mod vector;
 
-pub(crate) use learner::{Draw, Learner, Segment, Spread, Teacher};
+pub(crate) use learner::{Draw, Learner, Rule, Segment, Spread, Teacher};
 pub use vector::{evaluate, Checkpoint, Env, EvalReport, Trainer, Transition};
 
 use candle_core::{Device, Result, Tensor};

@@ -171,6 +171,7 @@ impl<E: Env> Trainer<E> {
             reward: Vec::with_capacity(n * len),
             done: Vec::with_capacity(n * len),
             last_value: Vec::new(),
+            group: 0,
         };
         let (mut returns, mut successes, mut lens) = (0.0, 0u64, 0u64);
         for _ in 0..len {

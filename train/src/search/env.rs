@@ -9,13 +9,14 @@ use crate::ppo::{Draw, Spread};
 use crate::TrainError;
 use hhma_agents::actor::Actor;
 use hhma_agents::mission::{moving_controller, Crew, Mission};
-use hhma_agents::planner::RlPlanner;
+use hhma_agents::planner::{Planner, RlPlanner};
 use hhma_agents::policy::{MlpPolicy, Policy, Role};
 use hhma_links::rng::stream;
 use hhma_sim::config::Scenario;
 use hhma_sim::world::{Starts, UUVS_PER_FORMATION};
 use rand::{Rng, RngCore};
 use rand_chacha::ChaCha8Rng;
+use std::borrow::Cow;
 use std::sync::{Arc, Mutex, RwLock};
 
 /// A sampling network shared by every environment's sampler for one role:
@@ -135,14 +136,34 @@ pub(crate) struct EpisodeEnd {
     pub time: f64,
 }
 
-/// The random O^E(0), r^E(0) of episode `key` when the run asks for one
-/// (earth frame, for the formation at `origin`): uniform over π^E's action
-/// bounds, from its own stream so every other draw stays in place.
-fn initial_estimate(cfg: &SearchTrainConfig, key: u64, origin: [f64; 2]) -> Option<[f64; 4]> {
+/// The name of a per-formation stream: formation 0 keeps the name it had
+/// when MPRL trained one formation, so those runs draw what they drew.
+fn lane_stream(base: &str, f: usize) -> Cow<'_, str> {
+    if f == 0 {
+        Cow::Borrowed(base)
+    } else {
+        Cow::Owned(format!("{base}.f{f}"))
+    }
+}
+
+/// The random O^E(0), r^E(0) of formation `f` in episode `key` when the run
+/// asks for one (earth frame, for the formation at `origin`): uniform over
+/// π^E's action bounds, from its own stream so every other draw stays in
+/// place.
+fn initial_estimate(
+    cfg: &SearchTrainConfig,
+    key: u64,
+    f: usize,
+    origin: [f64; 2],
+) -> Option<[f64; 4]> {
     if !cfg.random_initial_estimate {
         return None;
     }
-    let mut rng = stream(cfg.seed, "train.search.initial-estimate", key);
+    let mut rng = stream(
+        cfg.seed,
+        &lane_stream("train.search.initial-estimate", f),
+        key,
+    );
     let (low, high) = (
         Role::Estimating.action_low(),
         Role::Estimating.action_high(),
@@ -152,13 +173,17 @@ fn initial_estimate(cfg: &SearchTrainConfig, key: u64, origin: [f64; 2]) -> Opti
     Some([x + origin[0], y + origin[1], z, r])
 }
 
-/// One environment's rollout: both sides, the done flags and its episodes.
+/// One formation's rollout in one environment (a lane: GAE runs per lane):
+/// both sides, the done flags, and — in formation 0's lane only, since an
+/// episode ends for every formation at once — its episodes.
 #[derive(Default)]
 pub(crate) struct EnvRollout {
     pub e: Side,
     pub p: Side,
     pub done: Vec<bool>,
     pub ends: Vec<EpisodeEnd>,
+    /// The formation whose USV made these samples.
+    pub formation: usize,
 }
 
 impl EnvRollout {
@@ -180,33 +205,44 @@ pub(crate) struct Shared<'a> {
     pub net_p: &'a Arc<RwLock<SamplerNet>>,
 }
 
-/// One training environment: a mission with sampling actors in its `rl`
-/// planner and π^M on ONNX Runtime in its UUVs.
+/// One formation's learning side in an environment: where its samplers
+/// leave their records, its reward scorer and its running returns.
+struct Lane {
+    slot_e: RecordSlot,
+    slot_p: RecordSlot,
+    scorer: Scorer,
+    ret: (f64, f64),
+}
+
+/// One training environment: a mission with sampling actors in every
+/// formation's `rl` planner (the learners' shared networks) and π^M on ONNX
+/// Runtime in its UUVs.
 pub(crate) struct SearchEnv {
     index: u64,
     /// The running episode's number.
     pub episode: u64,
     mission: Mission,
     moving: SharedPolicy,
-    slot_e: RecordSlot,
-    slot_p: RecordSlot,
-    ret: (f64, f64),
-    scorer: Scorer,
+    lanes: Vec<Lane>,
 }
 
 impl SearchEnv {
     pub fn new(index: u64, episode: u64, moving: SharedPolicy, sh: &Shared) -> Self {
-        let (slot_e, slot_p) = (RecordSlot::default(), RecordSlot::default());
-        let mission = Self::mission(index, episode, &moving, &slot_e, &slot_p, sh);
+        let lanes: Vec<Lane> = (0..sh.sc.formations.len())
+            .map(|f| Lane {
+                slot_e: RecordSlot::default(),
+                slot_p: RecordSlot::default(),
+                scorer: Scorer::new(sh.sc, f),
+                ret: (0.0, 0.0),
+            })
+            .collect();
+        let mission = Self::mission(index, episode, &moving, &lanes, sh);
         SearchEnv {
             index,
             episode,
             mission,
             moving,
-            slot_e,
-            slot_p,
-            ret: (0.0, 0.0),
-            scorer: Scorer::new(sh.sc, 0),
+            lanes,
         }
     }
 
@@ -216,108 +252,131 @@ impl SearchEnv {
         index: u64,
         episode: u64,
         moving: &SharedPolicy,
-        slot_e: &RecordSlot,
-        slot_p: &RecordSlot,
+        lanes: &[Lane],
         sh: &Shared,
     ) -> Mission {
         let cfg = sh.cfg;
         let key = index << 32 | episode;
-        let sampler = |net: &Arc<RwLock<SamplerNet>>, slot: &RecordSlot, name| {
+        let sampler = |net: &Arc<RwLock<SamplerNet>>, slot: &RecordSlot, name: &str, f| {
             Box::new(Sampler {
                 net: net.clone(),
-                noise: stream(cfg.seed, name, key),
+                noise: stream(cfg.seed, &lane_stream(name, f), key),
                 slot: slot.clone(),
             })
         };
-        let origin = sh.sc.formations[0].origin;
-        let planner = RlPlanner::new(
-            sampler(sh.net_e, slot_e, "train.search.noise.estimating"),
-            sampler(sh.net_p, slot_p, "train.search.noise.planning"),
-            origin,
-        );
-        let controllers = (0..UUVS_PER_FORMATION)
+        let formations = &sh.sc.formations;
+        let planners = lanes
+            .iter()
+            .enumerate()
+            .map(|(f, lane)| {
+                Box::new(RlPlanner::new(
+                    sampler(sh.net_e, &lane.slot_e, "train.search.noise.estimating", f),
+                    sampler(sh.net_p, &lane.slot_p, "train.search.noise.planning", f),
+                    formations[f].origin,
+                )) as Box<dyn Planner>
+            })
+            .collect();
+        let controllers = (0..formations.len() * UUVS_PER_FORMATION)
             .map(|_| Some(moving_controller(sh.sc, Box::new(moving.clone()))))
             .collect();
         let crew = Crew {
             planner: "rl".into(),
             starts: Starts::Random,
             oracle: false,
-            planners: vec![Box::new(planner)],
+            planners,
             controllers,
         };
         let world_seed = stream(cfg.seed, "train.search.episode", key).next_u64();
         let mut mission = Mission::new(sh.sc, world_seed, crew, false);
-        if let Some(e) = initial_estimate(cfg, key, origin) {
-            mission.usv_mut(0).set_estimate(e);
+        for (f, formation) in formations.iter().enumerate() {
+            if let Some(e) = initial_estimate(cfg, key, f, formation.origin) {
+                mission.usv_mut(f).set_estimate(e);
+            }
         }
         mission
     }
 
-    /// Steps until `len` samples are collected.
-    pub fn collect(&mut self, len: usize, sh: &Shared) -> Result<EnvRollout, TrainError> {
-        let mut r = EnvRollout::default();
-        while r.done.len() < len {
-            let before = CriticState::of(self.mission.world(), 0, self.mission.usv(0).estimate());
+    /// Each formation's critic state now.
+    fn states(&self) -> Vec<CriticState> {
+        (0..self.lanes.len())
+            .map(|f| CriticState::of(self.mission.world(), f, self.mission.usv(f).estimate()))
+            .collect()
+    }
+
+    /// Steps until `len` samples are collected: one lane per formation.
+    pub fn collect(&mut self, len: usize, sh: &Shared) -> Result<Vec<EnvRollout>, TrainError> {
+        let mut rolls: Vec<EnvRollout> = (0..self.lanes.len())
+            .map(|formation| EnvRollout {
+                formation,
+                ..EnvRollout::default()
+            })
+            .collect();
+        while rolls[0].done.len() < len {
+            let before = self.states();
             if !self.mission.step() {
-                self.end_episode(&mut r, before, sh);
+                self.end_episode(&mut rolls, &before, sh);
                 continue;
             }
-            let rec_e = self.slot_e.take(Role::Estimating)?;
-            let rec_p = self.slot_p.take(Role::Planning)?;
-            let estimate = self.mission.usv(0).estimate();
             let snap = self.mission.world().snapshot();
-            let (r_e, r_p) = self
-                .scorer
-                .tick(&sh.cfg.rewards, &sh.sc.sonar, &snap, estimate);
-            r.e.push(rec_e, &before, r_e);
-            r.p.push(rec_p, &before.with_estimate(estimate), r_p);
-            r.done.push(false);
-            self.ret.0 += r_e;
-            self.ret.1 += r_p;
+            for (f, (lane, r)) in self.lanes.iter_mut().zip(&mut rolls).enumerate() {
+                let rec_e = lane.slot_e.take(Role::Estimating)?;
+                let rec_p = lane.slot_p.take(Role::Planning)?;
+                let estimate = self.mission.usv(f).estimate();
+                let (r_e, r_p) = lane
+                    .scorer
+                    .tick(&sh.cfg.rewards, &sh.sc.sonar, &snap, estimate);
+                r.e.push(rec_e, &before[f], r_e);
+                r.p.push(rec_p, &before[f].with_estimate(estimate), r_p);
+                r.done.push(false);
+                lane.ret.0 += r_e;
+                lane.ret.1 += r_p;
+            }
         }
         // π^P's bootstrap state keeps O^E(t) too: O^E(t+1) is not known
         // before π^E acts at t+1.
-        let last = CriticState::of(self.mission.world(), 0, self.mission.usv(0).estimate());
-        r.e.last = last.as_slice().to_vec();
-        r.p.last = last.as_slice().to_vec();
-        Ok(r)
+        for (r, last) in rolls.iter_mut().zip(self.states()) {
+            r.e.last = last.as_slice().to_vec();
+            r.p.last = last.as_slice().to_vec();
+        }
+        Ok(rolls)
     }
 
-    /// Closes the running episode (success: terminal with the bonus; time
-    /// limit: truncated, bootstrapped from `final_state`) and starts the next.
-    fn end_episode(&mut self, r: &mut EnvRollout, final_state: CriticState, sh: &Shared) {
+    /// Closes the running episode in every lane (success: terminal with the
+    /// bonus for every formation; time limit: truncated, bootstrapped from
+    /// `finals`) and starts the next. The episode's returns are the mean of
+    /// the formations'.
+    fn end_episode(&mut self, rolls: &mut [EnvRollout], finals: &[CriticState], sh: &Shared) {
         let found = self.mission.world().found();
-        if let Some(last) = r.done.len().checked_sub(1) {
+        let b = sh.cfg.rewards.found_bonus;
+        for (f, (lane, r)) in self.lanes.iter_mut().zip(rolls.iter_mut()).enumerate() {
+            let Some(last) = r.done.len().checked_sub(1) else {
+                continue;
+            };
             r.done[last] = true;
             if found.is_some() {
-                let b = sh.cfg.rewards.found_bonus;
                 r.e.reward[last] += b;
                 r.p.reward[last] += b;
-                self.ret.0 += b;
-                self.ret.1 += b;
+                lane.ret.0 += b;
+                lane.ret.1 += b;
             } else {
-                let est = self.mission.usv(0).estimate();
-                r.e.cut(last, &final_state);
-                r.p.cut(last, &final_state.with_estimate(est));
+                let est = self.mission.usv(f).estimate();
+                r.e.cut(last, &finals[f]);
+                r.p.cut(last, &finals[f].with_estimate(est));
             }
         }
-        r.ends.push(EpisodeEnd {
-            return_e: self.ret.0,
-            return_p: self.ret.1,
+        let n = self.lanes.len() as f64;
+        rolls[0].ends.push(EpisodeEnd {
+            return_e: self.lanes.iter().map(|l| l.ret.0).sum::<f64>() / n,
+            return_p: self.lanes.iter().map(|l| l.ret.1).sum::<f64>() / n,
             success: found.is_some(),
             time: found.map_or(self.mission.world().time(), |f| f.time),
         });
-        self.ret = (0.0, 0.0);
-        self.scorer.reset();
+        for lane in &mut self.lanes {
+            lane.ret = (0.0, 0.0);
+            lane.scorer.reset();
+        }
         self.episode += 1;
-        self.mission = Self::mission(
-            self.index,
-            self.episode,
-            &self.moving,
-            &self.slot_e,
-            &self.slot_p,
-            sh,
-        );
+        self.mission = Self::mission(self.index, self.episode, &self.moving, &self.lanes, sh);
     }
 }
 
@@ -329,14 +388,18 @@ mod tests {
     #[test]
     fn the_paper_preset_draws_each_episodes_first_estimate_within_the_bounds() {
         let default = SearchTrainConfig::preset(Preset::Default);
-        assert_eq!(initial_estimate(&default, 7, [0.0, 0.0]), None, "the prior");
+        assert_eq!(
+            initial_estimate(&default, 7, 0, [0.0, 0.0]),
+            None,
+            "the prior"
+        );
         let paper = SearchTrainConfig::preset(Preset::Paper);
         let (low, high) = (
             Role::Estimating.action_low(),
             Role::Estimating.action_high(),
         );
         let draws: Vec<[f64; 4]> = (0..200)
-            .map(|key| initial_estimate(&paper, key, [200.0, 0.0]).unwrap())
+            .map(|key| initial_estimate(&paper, key, 0, [200.0, 0.0]).unwrap())
             .collect();
         for e in &draws {
             let local = [e[0] - 200.0, e[1], e[2], e[3]];
@@ -354,8 +417,8 @@ mod tests {
             assert!(max - min > 0.5 * f64::from(high[k] - low[k]), "field {k}");
         }
         assert_eq!(
-            initial_estimate(&paper, 3, [0.0; 2]),
-            initial_estimate(&paper, 3, [0.0; 2])
+            initial_estimate(&paper, 3, 0, [0.0; 2]),
+            initial_estimate(&paper, 3, 0, [0.0; 2])
         );
     }
 

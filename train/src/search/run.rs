@@ -7,7 +7,7 @@ use super::env::{EnvRollout, EpisodeEnd, SamplerNet, SearchEnv, Shared, SharedPo
 use super::SearchTrainConfig;
 use crate::net::AdamState;
 use crate::norm::RunningNorm;
-use crate::ppo::{IterStats, Learner, PpoConfig, Segment, Spread, Teacher};
+use crate::ppo::{IterStats, Learner, PpoConfig, Rule, Segment, Spread, Teacher};
 use crate::report::{self, read_json, sha256_file, write_json, RunClock, RunFacts, Throughput};
 use crate::{RunOptions, TrainError};
 use hhma_agents::mission::{run_episode, EpisodeSpec};
@@ -22,14 +22,18 @@ use std::collections::VecDeque;
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::Instant;
 
-/// The `homing` rule of `role` on the training scenario's formation, for cloning.
+/// The `homing` rule of `role` on each of the training scenario's
+/// formations (its prior is the formation's), for cloning.
 fn teacher(role: Role, sc: &Scenario) -> Teacher {
-    let rules = HomingRules::new(sc, 0);
-    Teacher {
-        rule: match role {
+    let rule = |f| -> Rule {
+        let rules = HomingRules::new(sc, f);
+        match role {
             Role::Estimating => Box::new(move |o| rules.estimate(o).to_vec()),
             _ => Box::new(move |o| rules.plan(o).to_vec()),
-        },
+        }
+    };
+    Teacher {
+        rules: (0..sc.formations.len()).map(rule).collect(),
         obs_dim: role.obs_dim(),
         low: role.action_low(),
         high: role.action_high(),
@@ -104,6 +108,7 @@ impl RoleLearner {
                     reward,
                     done: env.done.clone(),
                     last_value: l.values(&side.last)?,
+                    group: env.formation,
                 })
             })
             .collect::<candle_core::Result<Vec<_>>>()?;
@@ -205,7 +210,8 @@ fn episode_stats(s: &mut SearchIterStats, ends: &[EpisodeEnd]) {
     }
 }
 
-/// Trains π^E and π^P on `sc` (one formation) and writes the run into
+/// Trains π^E and π^P on `sc` (every formation's USV a sample of the same
+/// two policies) and writes the run into
 /// `opts.out_dir`: `estimating.onnx`, `planning.onnx`, `card.json`,
 /// `card.md`, `curves.csv`, `curves.png`, `checkpoint.json`.
 pub fn train(
@@ -214,12 +220,6 @@ pub fn train(
     opts: &RunOptions,
     progress: &mut dyn FnMut(&SearchIterStats),
 ) -> Result<SearchReport, TrainError> {
-    if sc.formations.len() != 1 {
-        return Err(config_error(format!(
-            "MPRL trains one basic formation; the scenario has {} (formations)",
-            sc.formations.len()
-        )));
-    }
     let mut eval_sc = sc.clone();
     eval_sc.mission.motion = Motion::Kinematic;
     let mut sc = eval_sc.clone();
@@ -294,10 +294,11 @@ pub fn train(
         est.learner.adam.lr = lr;
         plan.learner.adam.lr = lr;
         let t0 = Instant::now();
-        let rolls: Vec<EnvRollout> = envs
+        let lanes: Vec<Vec<EnvRollout>> = envs
             .par_iter_mut()
             .map(|env| env.collect(cfg.ppo.rollout_len, &sh))
             .collect::<Result<_, _>>()?;
+        let rolls: Vec<EnvRollout> = lanes.into_iter().flatten().collect();
         let rollout_secs = t0.elapsed().as_secs_f64();
         let mut s = SearchIterStats {
             cloning,
