@@ -359,7 +359,8 @@ pub fn train(
     let throughput = Throughput {
         iterations: history.len() as u64,
         rollout_steps: buffer as f64,
-        update_samples: 2.0 * (buffer * cfg.ppo.epochs as u64) as f64,
+        // Two learners, each with a sample per formation and tick.
+        update_samples: (2 * sc.formations.len() as u64 * buffer * cfg.ppo.epochs as u64) as f64,
         rollout_secs: sum(|h| h.estimating.rollout_secs),
         update_secs: sum(|h| h.estimating.update_secs),
     };
