@@ -380,6 +380,21 @@ fn eval_runs_the_rl_planner_end_to_end_on_fixture_policies() {
     assert!(stdout.contains("Our Method (`rl`)"), "{stdout}");
 }
 
+/// A search training run of two short iterations (one cloning, one MPRL
+/// each way), two environments and a two-episode evaluation.
+const SHORT_SEARCH: [&str; 10] = [
+    "train",
+    "search",
+    "--steps",
+    "2048",
+    "--envs",
+    "2",
+    "--eval-episodes",
+    "2",
+    "--clone-steps",
+    "1024",
+];
+
 #[test]
 fn a_policy_in_the_wrong_slot_is_a_usage_error() {
     let d = scratch("slot");
@@ -423,24 +438,15 @@ fn short_training_runs_write_policies_that_inspect_accepts_and_repeat_bit_for_bi
     }
     assert_ok(&hhma(&["inspect", moving_onnx.to_str().unwrap()]));
     let search = |out: &str| {
-        hhma(&[
-            "train",
-            "search",
-            "--steps",
-            "2048",
-            "--envs",
-            "2",
-            "--eval-episodes",
-            "2",
-            "--clone-steps",
-            "1024",
+        let args = [
             "--links",
             "lossy",
             "--moving-policy",
             moving_onnx.to_str().unwrap(),
             "--out",
             &dir(out),
-        ])
+        ];
+        hhma(&[&SHORT_SEARCH[..], &args].concat())
     };
     for out in ["s1", "s2"] {
         assert_ok(&search(out));
@@ -594,22 +600,13 @@ fn search_training_takes_every_formation_of_a_scenario() {
     let d = scratch("train-two");
     let run = |out: &str| {
         let out = d.join(out);
-        assert_ok(&hhma(&[
-            "train",
-            "search",
+        let args = [
             "--config",
             "configs/two-formations.toml",
-            "--steps",
-            "2048",
-            "--envs",
-            "2",
-            "--eval-episodes",
-            "2",
-            "--clone-steps",
-            "1024",
             "--out",
             out.to_str().unwrap(),
-        ]));
+        ];
+        assert_ok(&hhma(&[&SHORT_SEARCH[..], &args].concat()));
         out
     };
     let (a, b) = (run("a"), run("b"));
