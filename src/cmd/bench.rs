@@ -81,25 +81,13 @@ pub fn run(a: Args) -> Result<()> {
     let plan = |sc: &Scenario, clock, episodes, speed| -> Result<_> {
         // A closure cannot return a borrow of its argument: build and run here.
         let plan = RunPlan {
-            scenario: sc,
-            planner,
-            policies: &policies,
-            seed: a.seed,
             episodes,
             clock,
             speed,
-            tick_timeout: 10.0,
-            out: &a.out,
-            verbose: false,
-            record: None,
-            foxglove: None,
-            foxglove_linger: 0.0,
+            ..lockstep_plan(&a, sc, planner, &policies, a.seed)
         };
         plan.check()?;
-        let z = launch::zenoh(&plan)?;
-        if !z.died.is_empty() {
-            anyhow::bail!("{}", z.died.join("; "));
-        }
+        let z = zenoh(&plan)?;
         let i = (clock == ClockMode::Lockstep)
             .then(|| launch::in_process(&plan))
             .transpose()?;
@@ -173,6 +161,42 @@ pub fn run(a: Args) -> Result<()> {
     Ok(())
 }
 
+/// One lockstep episode of `seed` on `sc` as every table runs it: quiet, no
+/// recording, no live view (a table sets what it measures).
+fn lockstep_plan<'a>(
+    a: &'a Args,
+    sc: &'a Scenario,
+    planner: hhma_agents::planner::PlannerKind,
+    policies: &'a hhma_agents::policy::PolicyFiles,
+    seed: u64,
+) -> RunPlan<'a> {
+    RunPlan {
+        scenario: sc,
+        planner,
+        policies,
+        seed,
+        episodes: 1,
+        clock: ClockMode::Lockstep,
+        speed: 1.0,
+        tick_timeout: 10.0,
+        out: &a.out,
+        verbose: false,
+        record: None,
+        foxglove: None,
+        foxglove_linger: 0.0,
+    }
+}
+
+/// `plan` over Zenoh, refused when a process died: a rate without all of
+/// them measures nothing.
+fn zenoh(plan: &RunPlan) -> Result<launch::RunSummary> {
+    let z = launch::zenoh(plan)?;
+    if !z.died.is_empty() {
+        anyhow::bail!("{}", z.died.join("; "));
+    }
+    Ok(z)
+}
+
 /// Ticks/s with and without `--record`, in process and over Zenoh in
 /// lockstep, episode by episode alternating (so drift in the machine's load
 /// hits both alike), and the recordings' size.
@@ -193,25 +217,11 @@ fn record_table(
             let file = a.out.join(format!("record-{k}.mcap"));
             for record in [None, Some(file.as_path())] {
                 let plan = RunPlan {
-                    scenario: &sc,
-                    planner,
-                    policies,
-                    seed: a.seed + k,
-                    episodes: 1,
-                    clock: ClockMode::Lockstep,
-                    speed: 1.0,
-                    tick_timeout: 10.0,
-                    out: &a.out,
-                    verbose: false,
                     record,
-                    foxglove: None,
-                    foxglove_linger: 0.0,
+                    ..lockstep_plan(a, &sc, planner, policies, a.seed + k)
                 };
                 let i = launch::in_process(&plan).with_context(|| cfg.display().to_string())?;
-                let z = launch::zenoh(&plan).with_context(|| cfg.display().to_string())?;
-                if !z.died.is_empty() {
-                    anyhow::bail!("{}", z.died.join("; "));
-                }
+                let z = zenoh(&plan).with_context(|| cfg.display().to_string())?;
                 let r = usize::from(record.is_some());
                 rates[r].extend(i.episodes.iter().map(|e| e.ticks_per_s));
                 rates[2 + r].extend(z.episodes.iter().map(|e| e.ticks_per_s));
@@ -273,25 +283,11 @@ fn live_table(
             for (variant, rate) in rates.iter_mut().enumerate() {
                 let addr = format!("127.0.0.1:{}", hhma_node::session::free_port()?);
                 let plan = RunPlan {
-                    scenario: &sc,
-                    planner,
-                    policies,
-                    seed: a.seed + k,
-                    episodes: 1,
-                    clock: ClockMode::Lockstep,
-                    speed: 1.0,
-                    tick_timeout: 10.0,
-                    out: &a.out,
-                    verbose: false,
-                    record: None,
                     foxglove: (variant > 0).then_some(addr.as_str()),
-                    foxglove_linger: 0.0,
+                    ..lockstep_plan(a, &sc, planner, policies, a.seed + k)
                 };
                 let client = (variant == 2).then(|| watch(addr.clone()));
-                let z = launch::zenoh(&plan).with_context(|| cfg.display().to_string())?;
-                if !z.died.is_empty() {
-                    anyhow::bail!("{}", z.died.join("; "));
-                }
+                let z = zenoh(&plan).with_context(|| cfg.display().to_string())?;
                 rate.extend(z.episodes.iter().map(|e| e.ticks_per_s));
                 if let (Some(c), Some(e)) = (client, z.episodes.first()) {
                     let n = c
