@@ -21,11 +21,18 @@
 //!   towards the prior (the target region's centre and half-diagonal), so a
 //!   wrong estimate is eventually given up. The prior and the sonar come from
 //!   the scenario ([`HomingRules::new`]).
-//! - Planning: the UUVs circle the estimated centre on three depth layers,
-//!   each chasing a point a quarter turn ahead of itself on a circle whose
-//!   radius shrinks with the estimate's: a wide sweep while the target is
-//!   unknown, all three converging on the centre once it is. The widest
-//!   circle and the layers' spacing scale with the sonar range.
+//! - Planning, in two modes on the estimate's radius:
+//!   - *Sweep* while the estimate is still wide: the UUVs circle the
+//!     estimated centre on three depth layers, each chasing a point ahead of
+//!     itself on a circle whose radius shrinks with the estimate's. The
+//!     widest circle leaves the sonar just enough reach to cover the target
+//!     region's corners; the layers' spacing scales with the sonar range.
+//!   - *Pursuit* once a fix has narrowed it: every UUV aims well beyond the
+//!     estimate on its line to it, so it crosses the estimate at full speed
+//!     with its forward-looking sonar on it and turns back once past. A find
+//!     needs the target within 10 m *and* in the sonar's sector; UUVs that
+//!     circled a narrow estimate passed within metres of the target with it
+//!     beside or behind them.
 
 use crate::actor::Actor;
 use crate::policy::Role;
@@ -35,23 +42,35 @@ use hhma_sim::sonar::{noise_level, polar, SonarConfig};
 use hhma_sim::uuv::UuvState;
 use hhma_sim::world::UUVS_PER_FORMATION;
 
-/// Fraction of the gap to the prior radius closed per tick without a fix.
-const RELAX: f32 = 0.02;
+/// Fraction of the gap to the prior radius closed per tick without a fix:
+/// slow, so that a UUV that turns back after crossing the estimate still
+/// finds it narrow.
+const RELAX: f32 = 0.005;
 /// The smallest standard deviation a fix is given (m).
 const MIN_SIGMA: f32 = 2.0;
 /// The smallest radius an update may leave (m).
 const MIN_RADIUS: f32 = 2.0;
 /// Variance added to the estimate before each update (m²).
 const PROCESS_NOISE: f32 = 9.0;
-/// The widest sweep circle as a fraction of the sonar range (35 m at Table
-/// I's 60 m), and how the circle scales with the estimate radius.
-const SWEEP_PER_RANGE: f32 = 35.0 / 60.0;
+/// The widest sweep circle is the target region's horizontal half-diagonal
+/// less this fraction of the sonar range (35 m at Table I's region and 60 m
+/// sonar), and at least [`MIN_SWEEP_PER_RANGE`] of the range.
+const SWEEP_REACH_PER_RANGE: f32 = 0.6;
+const MIN_SWEEP_PER_RANGE: f32 = 0.25;
+/// How the sweep circle scales with the estimate radius.
 const SWEEP_PER_RADIUS: f32 = 0.5;
+/// Below this fraction of the prior radius the UUVs pursue the estimate
+/// (60 m at Table I's region: reached by the first fix).
+const PURSUE_BELOW: f32 = 0.7;
+/// How far beyond the estimate a pursuing UUV aims, as a fraction of the
+/// prior radius (then clamped into the MTP bounds).
+const OVERSHOOT: f32 = 1.4;
 /// Depth offsets of the three layers at the prior radius, as fractions of the
 /// sonar range (±30 m at 60 m), scaled with the estimate radius.
 const LAYERS_PER_RANGE: [f32; UUVS_PER_FORMATION] = [0.5, 0.0, -0.5];
-/// How far ahead on the circle each UUV aims (rad).
-const LEAD: f32 = std::f32::consts::FRAC_PI_2;
+/// How far ahead on the circle each UUV aims (rad): more than a quarter
+/// turn, so its chord stays within the sonar's ±60° of the centre.
+const LEAD: f32 = 2.0;
 
 /// What the rules know of the scenario, for one formation: the prior its USV
 /// starts from (in the formation frame) and the sonar its UUVs carry.
@@ -60,6 +79,8 @@ pub struct HomingRules {
     /// [x, y, z, r]: where the estimate relaxes to without a fix.
     prior: [f32; 4],
     sonar: SonarConfig,
+    /// The widest sweep circle (m).
+    sweep: f32,
 }
 
 /// The estimating rule on the π^E observation (31 → 5).
@@ -80,9 +101,13 @@ impl HomingRules {
     pub fn new(sc: &Scenario, f: usize) -> Self {
         let [x, y, z, r] = sc.prior(f);
         let o = sc.formations[f].origin;
+        let (lo, hi) = sc.target_box_of(f);
+        let half_diagonal = ((hi.x - lo.x).hypot(hi.y - lo.y) / 2.0) as f32;
+        let range = sc.sonar.range as f32;
         HomingRules {
             prior: [(x - o[0]) as f32, (y - o[1]) as f32, z as f32, r as f32],
             sonar: sc.sonar.clone(),
+            sweep: (half_diagonal - SWEEP_REACH_PER_RANGE * range).max(MIN_SWEEP_PER_RANGE * range),
         }
     }
 
@@ -137,17 +162,25 @@ impl HomingRules {
     /// The planning action (three MTPs) for one observation.
     pub fn plan(&self, obs: &[f32]) -> [f32; 9] {
         let e = &obs[30..34];
+        let pursue = e[3] < PURSUE_BELOW * self.prior[3];
         let range = self.sonar.range as f32;
-        let sweep = (SWEEP_PER_RADIUS * e[3]).min(SWEEP_PER_RANGE * range);
+        let sweep = (SWEEP_PER_RADIUS * e[3]).min(self.sweep);
         let depth = (e[3] / self.prior[3]).min(1.0);
         let mut a = [0.0f32; 9];
         for (i, u) in obs[..30].chunks(10).enumerate() {
-            let phi = (u[1] - e[1]).atan2(u[0] - e[0]) + LEAD;
-            let mtp = [
-                e[0] + sweep * phi.cos(),
-                e[1] + sweep * phi.sin(),
-                e[2] + LAYERS_PER_RANGE[i] * range * depth,
-            ];
+            let mtp = if pursue {
+                let to = [e[0] - u[0], e[1] - u[1], e[2] - u[2]];
+                let d = to.iter().map(|c| c * c).sum::<f32>().sqrt().max(1e-3);
+                let beyond = OVERSHOOT * self.prior[3] / d;
+                std::array::from_fn(|k| e[k] + beyond * to[k])
+            } else {
+                let phi = (u[1] - e[1]).atan2(u[0] - e[0]) + LEAD;
+                [
+                    e[0] + sweep * phi.cos(),
+                    e[1] + sweep * phi.sin(),
+                    e[2] + LAYERS_PER_RANGE[i] * range * depth,
+                ]
+            };
             for k in 0..3 {
                 a[3 * i + k] = clamp_to(Role::Planning, 3 * i + k, mtp[k]);
             }
@@ -199,8 +232,8 @@ mod tests {
     fn without_a_fix_the_estimate_relaxes_towards_the_prior() {
         let prev = [120.0, 80.0, -90.0, 10.0];
         let next = next([None; 3], prev);
-        // 2 % of the way to [100, 100, −100, 86.6].
-        let want = [119.6, 80.4, -90.2, 11.532];
+        // 0.5 % of the way to [100, 100, −100, 86.6].
+        let want = [119.9, 80.1, -90.05, 10.383];
         assert!((0..4).all(|k| (next[k] - want[k]).abs() < 1e-3), "{next:?}");
     }
 
@@ -238,23 +271,40 @@ mod tests {
         assert!(next[0] > 99.9 && next[0] < 100.0, "{next:?}");
     }
 
-    #[test]
-    fn the_sweep_circles_the_estimate_and_collapses_on_a_sure_one() {
+    /// Three UUVs east, north and west of the estimated centre (100, 100, −100).
+    fn planning_obs(radius: f32) -> Vec<f32> {
         let mut obs = vec![0.0f32; 34];
         obs[..3].copy_from_slice(&[150.0, 100.0, -100.0]);
         obs[10..13].copy_from_slice(&[100.0, 150.0, -100.0]);
         obs[20..23].copy_from_slice(&[50.0, 100.0, -100.0]);
-        obs[30..34].copy_from_slice(&[100.0, 100.0, -100.0, 86.6]);
-        let a = paper().plan(&obs);
-        // UUV 1 east of the centre aims a quarter turn ahead: north, 35 m out, 30 m up.
-        assert!((a[0] - 100.0).abs() < 1e-3 && (a[1] - 135.0).abs() < 1e-3);
+        obs[30..34].copy_from_slice(&[100.0, 100.0, -100.0, radius]);
+        obs
+    }
+
+    #[test]
+    fn a_wide_estimate_is_swept_in_circles_on_three_layers() {
+        let a = paper().plan(&planning_obs(86.6));
+        // UUV 1 east of the centre aims 2 rad ahead on a circle of
+        // 50√2 − 0.6 · 60 = 34.7 m, 30 m up; UUV 3 30 m down.
+        let sweep = 50.0 * 2f32.sqrt() - 36.0;
+        assert!((a[0] - (100.0 + sweep * 2f32.cos())).abs() < 1e-3, "{a:?}");
+        assert!((a[1] - (100.0 + sweep * 2f32.sin())).abs() < 1e-3, "{a:?}");
         assert!((a[2] + 70.0).abs() < 1e-3 && (a[8] + 130.0).abs() < 1e-3);
-        obs[33] = 2.0;
+    }
+
+    #[test]
+    fn a_narrow_estimate_is_crossed_from_every_side() {
+        // r^E < 0.7 · 86.6: each UUV aims 121 m past the centre on its line
+        // to it, clamped into the 200 m cube.
+        let a = paper().plan(&planning_obs(40.0));
+        let want = [0.0, 100.0, -100.0, 100.0, 0.0, -100.0, 200.0, 100.0, -100.0];
+        assert!((0..9).all(|k| (a[k] - want[k]).abs() < 1e-3), "{a:?}");
+        // Unclamped: a UUV 10 m east and 10 m above aims as far on, below-west.
+        let mut obs = planning_obs(40.0);
+        obs[..3].copy_from_slice(&[110.0, 100.0, -90.0]);
         let a = paper().plan(&obs);
-        for m in a.chunks(3) {
-            let d = ((m[0] - 100.0).powi(2) + (m[1] - 100.0).powi(2)).sqrt();
-            assert!(d <= 1.0 + 1e-4 && (m[2] + 100.0).abs() < 1.0, "{a:?}");
-        }
+        let on = 1.4 * 86.6 / 2f32.sqrt();
+        assert!((a[0] - (100.0 - on)).abs() < 1e-2 && (a[2] - (-100.0 - on)).abs() < 1e-2);
     }
 
     #[test]
@@ -279,11 +329,18 @@ mod tests {
         obs[..3].copy_from_slice(&[150.0, 100.0, -100.0]);
         obs[30..34].copy_from_slice(&[100.0, 100.0, -100.0, r]);
         let a = rules.plan(&obs);
-        // 40 m sonar: a sweep of at most 23.3 m, layers ±20 m at the prior radius.
-        assert!((a[1] - (100.0 + 40.0 * 35.0 / 60.0)).abs() < 1e-3, "{a:?}");
+        // 40 m sonar: layers ±20 m at the prior radius.
         assert!(
             (a[2] + 80.0).abs() < 1e-3 && (a[8] + 120.0).abs() < 1e-3,
             "{a:?}"
         );
+        // The widest circle leaves an 80 m sonar 0.6 · 80 m to the corners of
+        // the paper's region: 50√2 − 48 = 22.7 m.
+        let mut sc = Scenario::default();
+        sc.sonar.range = 80.0;
+        let rules = HomingRules::new(&sc, 0);
+        assert!((rules.sweep - (50.0 * 2f32.sqrt() - 48.0)).abs() < 1e-3);
+        sc.sonar.range = 200.0;
+        assert_eq!(HomingRules::new(&sc, 0).sweep, 50.0);
     }
 }
