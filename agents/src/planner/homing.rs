@@ -19,13 +19,8 @@
 //!   deviation, inflated by a process noise every tick so that the estimate
 //!   keeps following new fixes. Without a fix the estimate relaxes back
 //!   towards the prior (the target region's centre and half-diagonal), so a
-//!   wrong estimate is eventually given up. Once it is as wide as the sweep
-//!   needs, its centre circles the prior's slowly instead of resting on it:
-//!   rules that read only the current state drive the UUVs round a closed
-//!   orbit, which left some targets near the sweep circle unseen for good
-//!   (two formations: 95.7 % → 100 % found); the moving centre is the memory
-//!   that opens the orbit. The prior and the sonar come from the scenario
-//!   ([`HomingRules::new`]).
+//!   wrong estimate is eventually given up. The prior and the sonar come from
+//!   the scenario ([`HomingRules::new`]).
 //! - Planning, in two modes on the estimate's radius:
 //!   - *Sweep* while the estimate is still wide: the UUVs circle the
 //!     estimated centre on three depth layers, each chasing a point ahead of
@@ -51,13 +46,6 @@ use hhma_sim::world::UUVS_PER_FORMATION;
 /// slow, so that a UUV that turns back after crossing the estimate still
 /// finds it narrow.
 const RELAX: f32 = 0.005;
-/// How far the sweep's centre circles from the prior's, as a fraction of the
-/// target region's horizontal half-diagonal (14 m on the paper's region), the
-/// fraction of the gap to that offset closed per tick, and the time one turn
-/// takes (s).
-const FOCUS_OFFSET: f32 = 0.2;
-const FOCUS_APPROACH: f32 = 0.05;
-const FOCUS_PERIOD_S: f64 = 200.0;
 /// The smallest standard deviation a fix is given (m).
 const MIN_SIGMA: f32 = 2.0;
 /// The smallest radius an update may leave (m).
@@ -93,10 +81,6 @@ pub struct HomingRules {
     sonar: SonarConfig,
     /// The widest sweep circle (m).
     sweep: f32,
-    /// How far from the prior's centre the sweep's centre circles (m).
-    focus_offset: f32,
-    /// The angle it turns per tick (rad).
-    focus_turn: f32,
 }
 
 /// The estimating rule on the π^E observation (31 → 5).
@@ -124,8 +108,6 @@ impl HomingRules {
             prior: [(x - o[0]) as f32, (y - o[1]) as f32, z as f32, r as f32],
             sonar: sc.sonar.clone(),
             sweep: (half_diagonal - SWEEP_REACH_PER_RANGE * range).max(MIN_SWEEP_PER_RANGE * range),
-            focus_offset: FOCUS_OFFSET * half_diagonal,
-            focus_turn: (std::f64::consts::TAU * sc.mission.dt / FOCUS_PERIOD_S) as f32,
         }
     }
 
@@ -171,39 +153,10 @@ impl HomingRules {
             let r_new = (target - (1.0 - lambda) * r) / lambda;
             [fused[0], fused[1], fused[2], r_new, lambda]
         } else {
-            self.without_a_fix(prev)
+            let p = self.prior;
+            [p[0], p[1], p[2], p[3], RELAX]
         };
         std::array::from_fn(|k| clamp_to(Role::Estimating, k, raw[k]))
-    }
-
-    /// The estimating action on a tick without a fix: relax towards the
-    /// prior; once the radius is back in the sweep's range, the centre turns
-    /// about the prior's on a circle of `focus_offset` (λ = 1: the action is
-    /// the next estimate itself).
-    fn without_a_fix(&self, prev: &[f32]) -> [f32; 5] {
-        let p = self.prior;
-        let r = prev[3] + RELAX * (p[3] - prev[3]);
-        if r < PURSUE_BELOW * p[3] {
-            return [p[0], p[1], p[2], p[3], RELAX];
-        }
-        let (dx, dy) = (prev[0] - p[0], prev[1] - p[1]);
-        let d = dx.hypot(dy);
-        // The direction from the prior's centre (east when on it), its length
-        // closing on the offset, turned by one tick's angle.
-        let (ux, uy) = if d > 1e-3 {
-            (dx / d, dy / d)
-        } else {
-            (1.0, 0.0)
-        };
-        let len = d + FOCUS_APPROACH * (self.focus_offset - d);
-        let (sin, cos) = self.focus_turn.sin_cos();
-        [
-            p[0] + len * (cos * ux - sin * uy),
-            p[1] + len * (sin * ux + cos * uy),
-            prev[2] + RELAX * (p[2] - prev[2]),
-            r,
-            1.0,
-        ]
     }
 
     /// The planning action (three MTPs) for one observation.
@@ -282,37 +235,6 @@ mod tests {
         // 0.5 % of the way to [100, 100, −100, 86.6].
         let want = [119.9, 80.1, -90.05, 10.383];
         assert!((0..4).all(|k| (next[k] - want[k]).abs() < 1e-3), "{next:?}");
-    }
-
-    #[test]
-    fn without_a_fix_a_wide_estimate_circles_the_prior() {
-        // From the prior itself the centre steps east, 5 % of the 14.1 m offset.
-        let offset = 0.2 * 50.0 * 2f64.sqrt();
-        let turn = std::f64::consts::TAU / 200.0;
-        let next_of = |e: [f32; 4]| next([None; 3], e);
-        let step = 0.05 * offset;
-        let first = next_of([100.0, 100.0, -100.0, 86.6]);
-        let want = [
-            100.0 + step * turn.cos(),
-            100.0 + step * turn.sin(),
-            -100.0,
-            86.6,
-        ];
-        assert!(
-            (0..4).all(|k| (first[k] - want[k]).abs() < 1e-3),
-            "{first:?}"
-        );
-        // On the offset circle it keeps its distance and turns 1/200 of a
-        // turn a tick, counter-clockwise, its radius relaxing as before.
-        let mut e = [100.0 + offset as f32, 100.0, -100.0, 80.0];
-        for _ in 0..50 {
-            e = next_of(e).map(|c| c as f32);
-        }
-        let (dx, dy) = (f64::from(e[0]) - 100.0, f64::from(e[1]) - 100.0);
-        assert!((dx.hypot(dy) - offset).abs() < 1e-2, "{e:?}");
-        assert!((dy.atan2(dx) - 50.0 * turn).abs() < 1e-3, "{e:?}");
-        let r = 86.6 - 6.6 * 0.995f64.powi(50);
-        assert!((f64::from(e[3]) - r).abs() < 1e-2, "{e:?}");
     }
 
     #[test]
