@@ -17,7 +17,7 @@ case $OUT in /*) ;; *) OUT=$PWD/$OUT ;; esac
 mkdir -p "$HERE/out"
 rm -f "$HERE/out/ep.mcap"
 (cd "$ROOT" && "$HHMA" episode --planner rl --seed 1 --record "$HERE/out/ep.mcap")
-# The default seek is the recording's last message: tick 142, when f0/uuv2 finds the target
+# The default seek is the recording's last message: tick 32, when f0/uuv3 finds the target
 # and /episode (the summary) is written.
 cd "$HERE"
 node screenshot.mjs out/ep.mcap "$OUT" --size 1120x700 --no-sidebar --time-format sec
