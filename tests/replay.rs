@@ -152,10 +152,16 @@ fn policy_compares_another_file_on_the_recorded_inputs() {
         csv.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    // One row per tick with a decision: as many as the summary counts.
+    let text = stdout(&o);
+    let (counted, _) = text.split_once(" decisions;").expect(&text);
+    let decisions: usize = counted.rsplit(' ').next().unwrap().parse().expect(&text);
     let rows = std::fs::read_to_string(&csv).unwrap();
     assert!(
-        rows.starts_with("tick,time,decisions,max,mean\n") && rows.lines().count() > 100,
-        "{rows}"
+        rows.starts_with("tick,time,decisions,max,mean\n")
+            && decisions > 20
+            && rows.lines().count() == decisions + 1,
+        "{text}{rows}"
     );
     for (args, expect) in [
         (
