@@ -76,8 +76,24 @@ impl Default for RegionConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct TargetConfig {
-    /// Horizontal drift speed (m/s); 0 = static (the paper's case).
+    /// Horizontal drift speed (m/s); 0 = static (the paper's case). With
+    /// `drift_draw = "up-to"` the top of the range each episode's speed is
+    /// drawn from. Either way the bound the USV's drift tracker knows.
     pub drift_speed: f64,
+    /// How each episode's speed follows from `drift_speed`.
+    pub drift_draw: DriftDraw,
+}
+
+/// How an episode's drift speed is chosen: one speed for every episode, or a
+/// range, so that a trainer sees targets from static to the bound.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum DriftDraw {
+    /// Every episode at `drift_speed`.
+    #[default]
+    Exact,
+    /// Uniform in [0, `drift_speed`], from the episode's target stream.
+    UpTo,
 }
 
 /// One basic formation: a USV and three UUVs.

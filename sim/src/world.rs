@@ -114,12 +114,7 @@ impl World {
     /// oracle planner may use it).
     pub fn new(cfg: &Scenario, seed: u64, starts: &Starts, oracle: bool) -> Self {
         let (tlo, thi) = cfg.target_box();
-        let target = Target::random(
-            &tlo,
-            &thi,
-            cfg.target.drift_speed,
-            &mut stream(seed, "target", 0),
-        );
+        let target = Target::random(&tlo, &thi, &cfg.target, &mut stream(seed, "target", 0));
         let mut uuvs = Vec::new();
         let mut usvs = Vec::new();
         for f in 0..cfg.formations.len() {
