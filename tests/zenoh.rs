@@ -114,6 +114,19 @@ fn lockstep_over_zenoh_equals_in_process_rl_20_seeds() {
     compare("rl", 300, 20, "300");
 }
 
+/// A drifting target (speeds drawn up to 1 m/s): the USV's drift tracker runs
+/// in the `hhma-usv` as in process, from the reports it heard.
+#[test]
+fn lockstep_over_zenoh_equals_in_process_with_a_drifting_target() {
+    compare_with(
+        "rl",
+        500,
+        4,
+        "200",
+        &["--config", "configs/drift-range.toml"],
+    );
+}
+
 /// The shared acoustic medium with everything on (half-duplex, ALOHA,
 /// collisions with capture, Rician fading, a weak source so fading loses
 /// frames): the same fates, counters and digest over Zenoh as in process.

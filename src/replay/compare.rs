@@ -299,7 +299,7 @@ fn build(
                 )));
             }
             let (e, p) = (actor(Role::Estimating)?, actor(Role::Planning)?);
-            let rl = RlPlanner::new(e, p, sc.formations[usize::from(f)].origin);
+            let rl = RlPlanner::for_formation(e, p, sc, usize::from(f));
             Ok(Box::new(UsvComputer::new(f, sc, Box::new(rl))))
         }
         _ => Err(usage(format!(

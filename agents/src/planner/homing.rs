@@ -95,6 +95,27 @@ fn clamp_to(role: Role, k: usize, v: f32) -> f32 {
     v.clamp(role.action_low()[k], role.action_high()[k])
 }
 
+/// The standard deviation (m) of a sonar fix reported by a UUV at `pose`,
+/// given the estimate `prev` [x, y, z, r] (all in one frame). The range the
+/// noise scales with is not the noisy reading's (short readings are as often
+/// far targets) but the farthest the estimate allows,
+/// min(R_max, |O^E − η^U| + r^E).
+pub(crate) fn fix_sigma(sonar: &SonarConfig, pose: &[f32; 5], fix: [f32; 3], prev: &[f32]) -> f32 {
+    let uuv = UuvState {
+        pose: pose.map(f64::from),
+        vel: [0.0; 5],
+    };
+    let [a, e, _] = polar(sonar, &uuv, &Vec3::from(fix.map(f64::from)));
+    let to_estimate = (0..3)
+        .map(|k| (prev[k] - pose[k]).powi(2))
+        .sum::<f32>()
+        .sqrt();
+    let range = f64::from(to_estimate + prev[3]).min(sonar.range);
+    let m = sonar.noise_scale * noise_level(sonar, &[a, e, range]);
+    let sigma = m * range * (1.0 + a * a + e * e).sqrt();
+    (sigma as f32).max(MIN_SIGMA)
+}
+
 impl HomingRules {
     /// The rules for formation `f` of `sc`: its prior ([`Scenario::prior`])
     /// moved into the formation frame, and the scenario's sonar.
@@ -111,26 +132,6 @@ impl HomingRules {
         }
     }
 
-    /// The standard deviation (m) of the fix `u[6..9]` of the UUV whose
-    /// estimating observation slice is `u`, given the estimate `prev`. The
-    /// range the noise scales with is not the noisy reading's (short readings
-    /// are as often far targets) but the farthest the estimate allows,
-    /// min(R_max, |O^E − η^U| + r^E).
-    fn fix_sigma(&self, u: &[f32], prev: &[f32]) -> f32 {
-        let f = |k: usize| f64::from(u[k]);
-        let uuv = UuvState {
-            pose: [f(0), f(1), f(2), f(3), f(4)],
-            vel: [0.0; 5],
-        };
-        let sonar = &self.sonar;
-        let [a, e, _] = polar(sonar, &uuv, &Vec3::new(f(6), f(7), f(8)));
-        let to_estimate = (0..3).map(|k| (prev[k] - u[k]).powi(2)).sum::<f32>().sqrt();
-        let range = f64::from(to_estimate + prev[3]).min(sonar.range);
-        let m = sonar.noise_scale * noise_level(sonar, &[a, e, range]);
-        let sigma = m * range * (1.0 + a * a + e * e).sqrt();
-        (sigma as f32).max(MIN_SIGMA)
-    }
-
     /// The estimating action [O′, r′, λ] for one observation.
     pub fn estimate(&self, obs: &[f32]) -> [f32; 5] {
         let prev = &obs[27..31];
@@ -138,7 +139,8 @@ impl HomingRules {
         for u in obs[..27].chunks(9) {
             if u[5] > 0.5 {
                 let fix = [u[6], u[7], u[8]];
-                let w = 1.0 / self.fix_sigma(u, prev).powi(2);
+                let pose = [u[0], u[1], u[2], u[3], u[4]];
+                let w = 1.0 / fix_sigma(&self.sonar, &pose, fix, prev).powi(2);
                 info += w;
                 (0..3).for_each(|k| sum[k] += w * fix[k]);
             }

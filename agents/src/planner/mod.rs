@@ -5,11 +5,13 @@
 //! (ours: the rl pipeline with hand-written actors, the trainer's teacher) and —
 //! with the ONNX policies — the `rl` planner (π^E then π^P).
 
+mod drift;
 mod homing;
 mod oracle;
 mod rl;
 mod sweep;
 
+pub use drift::DriftTracker;
 pub use homing::{HomingEstimator, HomingPlanner, HomingRules};
 pub use oracle::Oracle;
 pub use rl::{blend, RlPlanner};
@@ -166,17 +168,19 @@ impl PlannerKind {
                 Box::new(Sweep::new(sc, f, square_path, b.dense_spacing))
             }
             PlannerKind::Oracle => Box::new(Oracle),
-            PlannerKind::Rl => Box::new(RlPlanner::new(
+            PlannerKind::Rl => Box::new(RlPlanner::for_formation(
                 Box::new(policies.load(Role::Estimating)?),
                 Box::new(policies.load(Role::Planning)?),
-                sc.formations[f].origin,
+                sc,
+                f,
             )),
             PlannerKind::Homing => {
                 let rules = HomingRules::new(sc, f);
-                Box::new(RlPlanner::new(
+                Box::new(RlPlanner::for_formation(
                     Box::new(HomingEstimator(rules.clone())),
                     Box::new(HomingPlanner(rules)),
-                    sc.formations[f].origin,
+                    sc,
+                    f,
                 ))
             }
         })

@@ -15,13 +15,18 @@
 //!   r^E(t)] = (1 − λ)[O^E(t−1), r^E(t−1)] + λ[O′, r′].
 //! - O^E(0), r^E(0): the centre of the target region and its half-diagonal
 //!   (the USV's initial estimate), the same in training and deployment.
+//! - A drifting target (`target.drift_speed` > 0): O^E(t−1) is first moved on
+//!   by the velocity a [`DriftTracker`] estimates from the fixes (the
+//!   prediction step; π^E and Eq. 11 are the update).
 //! - Safe defaults: a refused π^E action keeps the previous estimate (λ = 0);
 //!   a refused π^P action holds every known UUV at its reported position.
 
+use super::drift::DriftTracker;
 use super::{Plan, PlanInput, Planner, UuvView};
 use crate::actor::{Actor, Guard};
 use crate::policy::Role;
 use hhma_links::msg::UuvReport;
+use hhma_sim::config::Scenario;
 use hhma_sim::world::UUVS_PER_FORMATION;
 
 /// π^E then π^P on one formation's USV.
@@ -29,6 +34,7 @@ pub struct RlPlanner {
     estimating: Box<dyn Actor>,
     planning: Box<dyn Actor>,
     origin: [f64; 2],
+    drift: Option<DriftTracker>,
     estimating_guard: Guard,
     planning_guard: Guard,
 }
@@ -46,8 +52,24 @@ impl RlPlanner {
             estimating,
             planning,
             origin,
+            drift: None,
             estimating_guard: Guard::new(Role::Estimating),
             planning_guard: Guard::new(Role::Planning),
+        }
+    }
+
+    /// The planner for formation `f` of `sc`: its origin, and a drift tracker
+    /// when the scenario's target drifts. Every runner (eval, agents,
+    /// trainer) builds its rl pipeline through this.
+    pub fn for_formation(
+        estimating: Box<dyn Actor>,
+        planning: Box<dyn Actor>,
+        sc: &Scenario,
+        f: usize,
+    ) -> Self {
+        RlPlanner {
+            drift: DriftTracker::for_scenario(sc),
+            ..RlPlanner::new(estimating, planning, sc.formations[f].origin)
         }
     }
 
@@ -121,14 +143,20 @@ impl RlPlanner {
 
 impl Planner for RlPlanner {
     fn plan(&mut self, input: &PlanInput) -> Plan {
-        let obs_e = self.estimating_obs(input.uuvs, input.estimate);
+        let mut previous = input.estimate;
+        if let Some(d) = &mut self.drift {
+            let step = d.observe(input.tick, input.uuvs, previous);
+            previous[0] += step[0];
+            previous[1] += step[1];
+        }
+        let obs_e = self.estimating_obs(input.uuvs, previous);
         let estimate = match self.estimating_guard.check(&mut *self.estimating, &obs_e) {
             Some(a) => {
                 let [ox, oy] = self.origin;
                 let global = [a[0] + ox as f32, a[1] + oy as f32, a[2], a[3], a[4]];
-                blend(input.estimate, &global)
+                blend(previous, &global)
             }
-            None => input.estimate,
+            None => previous,
         };
         let obs_p = self.planning_obs(input.uuvs, estimate);
         let waypoints = match self.planning_guard.check(&mut *self.planning, &obs_p) {
@@ -262,5 +290,47 @@ mod tests {
         assert_eq!(plan.estimate, Some([260.0, 70.0, -80.0, 5.0]));
         assert_eq!(plan.waypoints[2], vec![[230.0, 30.0, -30.0]]);
         assert_eq!(p.fallbacks(), 0);
+    }
+
+    /// With a drifting target the estimate π^E starts from is moved on by
+    /// the tracked velocity; with a static one it is the USV's as it was.
+    #[test]
+    fn a_drifting_target_moves_the_estimate_on_between_fixes() {
+        let estimate_of = |drift: f64| {
+            let mut sc = hhma_sim::config::Scenario::default();
+            sc.target.drift_speed = drift;
+            // π^E keeps the previous estimate (λ = 0); π^P holds still.
+            let mut p = RlPlanner::for_formation(
+                Box::new(Fixed(Ok(vec![0.0, 0.0, -100.0, 10.0, 0.0]))),
+                Box::new(Fixed(Ok(vec![100.0, 100.0, -100.0].repeat(3)))),
+                &sc,
+                0,
+            );
+            let mut estimate = [90.0, 100.0, -100.0, 10.0];
+            for tick in 0..60u64 {
+                // A fix right on a target drifting east at 0.8 m/s.
+                let x = 90.0 + 0.8 * tick as f32;
+                let mut v = view([x - 10.0, 100.0, -100.0], [1.0, x, 100.0, -100.0]);
+                v.as_mut().unwrap().report.tick = tick;
+                let uuvs = [v, None, None];
+                let input = PlanInput {
+                    tick,
+                    uuvs: &uuvs,
+                    oracle_target: None,
+                    estimate,
+                };
+                estimate = p.plan(&input).estimate.unwrap();
+            }
+            estimate
+        };
+        assert_eq!(estimate_of(0.0), [90.0, 100.0, -100.0, 10.0]);
+        let moved = estimate_of(1.0);
+        // The target is at x = 137.2 by tick 59: the estimate has followed
+        // most of the way, on the fixes' line.
+        assert!(moved[0] > 120.0 && moved[0] < 140.0, "{moved:?}");
+        assert!(
+            (moved[1] - 100.0).abs() < 2.0 && moved[2] == -100.0,
+            "{moved:?}"
+        );
     }
 }

@@ -269,10 +269,11 @@ impl SearchEnv {
             .iter()
             .enumerate()
             .map(|(f, lane)| {
-                Box::new(RlPlanner::new(
+                Box::new(RlPlanner::for_formation(
                     sampler(sh.net_e, &lane.slot_e, "train.search.noise.estimating", f),
                     sampler(sh.net_p, &lane.slot_p, "train.search.noise.planning", f),
-                    formations[f].origin,
+                    sh.sc,
+                    f,
                 )) as Box<dyn Planner>
             })
             .collect();

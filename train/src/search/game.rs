@@ -164,15 +164,13 @@ impl SearchGame {
                 link: link.clone(),
             })
         };
-        let planners = sc
-            .formations
-            .iter()
-            .enumerate()
-            .map(|(f, formation)| {
-                Box::new(RlPlanner::new(
+        let planners = (0..sc.formations.len())
+            .map(|f| {
+                Box::new(RlPlanner::for_formation(
                     asker(Role::Estimating, f),
                     asker(Role::Planning, f),
-                    formation.origin,
+                    sc,
+                    f,
                 )) as Box<dyn hhma_agents::planner::Planner>
             })
             .collect();
