@@ -606,20 +606,13 @@ fn run_writes_each_process_log_to_its_own_file() {
     assert!(String::from_utf8_lossy(&out.stdout).contains("digest:"));
 }
 
-/// MPRL trains on a scenario of several formations (each USV a sample of the
-/// same two policies, each formation cloning its own homing rules),
-/// deterministically like one.
-#[test]
-fn search_training_takes_every_formation_of_a_scenario() {
-    let d = scratch("train-two");
+/// Two short search runs on `config` into two directories: the same pair,
+/// byte for byte. Returns the first run's directory.
+fn short_search_twice(tag: &str, config: &str) -> std::path::PathBuf {
+    let d = scratch(tag);
     let run = |out: &str| {
         let out = d.join(out);
-        let args = [
-            "--config",
-            "configs/two-formations.toml",
-            "--out",
-            out.to_str().unwrap(),
-        ];
+        let args = ["--config", config, "--out", out.to_str().unwrap()];
         assert_ok(&hhma(&[&SHORT_SEARCH[..], &args].concat()));
         out
     };
@@ -628,7 +621,23 @@ fn search_training_takes_every_formation_of_a_scenario() {
         let bytes = std::fs::read(a.join(f)).unwrap();
         assert_eq!(bytes, std::fs::read(b.join(f)).unwrap(), "{f}");
     }
+    a
+}
+
+/// MPRL trains on a scenario of several formations (each USV a sample of the
+/// same two policies, each formation cloning its own homing rules),
+/// deterministically like one.
+#[test]
+fn search_training_takes_every_formation_of_a_scenario() {
+    let a = short_search_twice("train-two", "configs/two-formations.toml");
     let card: serde_json::Value =
         serde_json::from_slice(&std::fs::read(a.join("card.json")).unwrap()).unwrap();
     assert_eq!(card["eval"]["episodes"], 2);
+}
+
+/// The search trains on targets drifting at speeds drawn up to 1 m/s, with
+/// the USV's drift tracker in the loop, deterministically.
+#[test]
+fn search_training_takes_a_drift_range() {
+    short_search_twice("train-drift", "configs/drift-range.toml");
 }
