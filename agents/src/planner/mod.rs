@@ -8,12 +8,14 @@
 mod drift;
 mod homing;
 mod oracle;
+mod orbit;
 mod rl;
 mod sweep;
 
 pub use drift::DriftTracker;
 pub use homing::{HomingEstimator, HomingPlanner, HomingRules};
 pub use oracle::Oracle;
+pub use orbit::PriorOrbit;
 pub use rl::{blend, RlPlanner};
 pub use sweep::{parallel_path, square_path, Sweep};
 

@@ -18,10 +18,14 @@
 //! - A drifting target (`target.drift_speed` > 0): O^E(t−1) is first moved on
 //!   by the velocity a [`DriftTracker`] estimates from the fixes (the
 //!   prediction step; π^E and Eq. 11 are the update).
+//! - After a minute without a fix a wide O^E(t−1) is moved one tick round a
+//!   circle about the prior ([`PriorOrbit`]), so the sweep's orbit does not
+//!   close on itself.
 //! - Safe defaults: a refused π^E action keeps the previous estimate (λ = 0);
 //!   a refused π^P action holds every known UUV at its reported position.
 
 use super::drift::DriftTracker;
+use super::orbit::PriorOrbit;
 use super::{Plan, PlanInput, Planner, UuvView};
 use crate::actor::{Actor, Guard};
 use crate::policy::Role;
@@ -35,6 +39,7 @@ pub struct RlPlanner {
     planning: Box<dyn Actor>,
     origin: [f64; 2],
     drift: Option<DriftTracker>,
+    orbit: Option<PriorOrbit>,
     estimating_guard: Guard,
     planning_guard: Guard,
 }
@@ -53,14 +58,16 @@ impl RlPlanner {
             planning,
             origin,
             drift: None,
+            orbit: None,
             estimating_guard: Guard::new(Role::Estimating),
             planning_guard: Guard::new(Role::Planning),
         }
     }
 
-    /// The planner for formation `f` of `sc`: its origin, and a drift tracker
-    /// when the scenario's target drifts. Every runner (eval, agents,
-    /// trainer) builds its rl pipeline through this.
+    /// The planner for formation `f` of `sc`: its origin, the orbit of a
+    /// fix-less estimate about its prior, and a drift tracker when the
+    /// scenario's target drifts. Every runner (eval, agents, trainer, replay)
+    /// builds its rl pipeline through this.
     pub fn for_formation(
         estimating: Box<dyn Actor>,
         planning: Box<dyn Actor>,
@@ -69,6 +76,7 @@ impl RlPlanner {
     ) -> Self {
         RlPlanner {
             drift: DriftTracker::for_scenario(sc),
+            orbit: Some(PriorOrbit::new(sc, f)),
             ..RlPlanner::new(estimating, planning, sc.formations[f].origin)
         }
     }
@@ -148,6 +156,9 @@ impl Planner for RlPlanner {
             let step = d.observe(input.tick, input.uuvs, previous);
             previous[0] += step[0];
             previous[1] += step[1];
+        }
+        if let Some(o) = &mut self.orbit {
+            previous = o.step(input.tick, input.uuvs, previous);
         }
         let obs_e = self.estimating_obs(input.uuvs, previous);
         let estimate = match self.estimating_guard.check(&mut *self.estimating, &obs_e) {
