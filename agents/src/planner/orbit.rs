@@ -7,14 +7,18 @@
 //! region, whatever the sweep circle's radius); a target off that orbit is
 //! never in a sonar's sector (with a 40 m sonar, 8 % of episodes found nothing
 //! in 1000 s). Moving the centre slowly on a circle about the prior's opens
-//! the orbit. It starts only after [`STALL_S`] without a fix, so a search that
-//! detects early runs as before.
+//! the orbit. It starts only after a minute's worth of reports without a fix
+//! ([`STALL_S`] of every UUV reporting each tick), so a search that detects
+//! early runs as before; counting reports rather than seconds keeps it off
+//! where reports are rare (a TDMA cycle of 40 s at 80 bit/s), where moving
+//! the centre between two waypoints cost a tenth of the finds.
 
 use super::UuvView;
 use hhma_sim::config::Scenario;
 use hhma_sim::world::UUVS_PER_FORMATION;
 
-/// Seconds without a fix before the centre starts to move.
+/// Seconds of reports from every UUV without a fix before the centre starts
+/// to move.
 const STALL_S: f64 = 60.0;
 /// The circle's radius as a fraction of the target region's horizontal
 /// half-diagonal (14 m on the paper's region).
@@ -35,9 +39,12 @@ pub struct PriorOrbit {
     offset: f64,
     /// Angle turned per tick (rad).
     turn: f64,
-    stall_ticks: u64,
-    /// The sensing tick of the newest fix heard (0 before any).
-    last_fix: u64,
+    /// New reports without a fix before the orbit starts.
+    stall_reports: u64,
+    /// Per UUV the sensing tick of its newest report counted.
+    counted: [Option<u64>; UUVS_PER_FORMATION],
+    /// New reports since the last one with a fix.
+    quiet: u64,
 }
 
 impl PriorOrbit {
@@ -49,25 +56,34 @@ impl PriorOrbit {
             prior: sc.prior(f),
             offset: OFFSET * (hi.x - lo.x).hypot(hi.y - lo.y) / 2.0,
             turn: std::f64::consts::TAU * dt / PERIOD_S,
-            stall_ticks: (STALL_S / dt).ceil() as u64,
-            last_fix: 0,
+            stall_reports: (STALL_S / dt).ceil() as u64 * UUVS_PER_FORMATION as u64,
+            counted: [None; UUVS_PER_FORMATION],
+            quiet: 0,
         }
     }
 
-    /// `estimate` (the USV's previous one) as π^E is to see it at `tick`:
-    /// unchanged while fixes come or it is narrow; otherwise one tick further
-    /// round the circle about the prior's centre (east of it when on it).
+    /// `estimate` (the USV's previous one) as π^E is to see it, given the
+    /// reports known this tick: unchanged while fixes come or it is narrow;
+    /// otherwise one tick further round the circle about the prior's centre
+    /// (east of it when on it).
     pub fn step(
         &mut self,
-        tick: u64,
         uuvs: &[Option<UuvView>; UUVS_PER_FORMATION],
         estimate: [f64; 4],
     ) -> [f64; 4] {
-        for v in uuvs.iter().flatten().filter(|v| v.report.detected()) {
-            self.last_fix = self.last_fix.max(v.report.tick);
+        for (counted, v) in self.counted.iter_mut().zip(uuvs) {
+            let Some(v) = v.filter(|v| counted.is_none_or(|t| t < v.report.tick)) else {
+                continue;
+            };
+            *counted = Some(v.report.tick);
+            self.quiet = if v.report.detected() {
+                0
+            } else {
+                self.quiet + 1
+            };
         }
         let p = self.prior;
-        if tick < self.last_fix + self.stall_ticks || estimate[3] < WIDE * p[3] {
+        if self.quiet < self.stall_reports || estimate[3] < WIDE * p[3] {
             return estimate;
         }
         let (dx, dy) = (estimate[0] - p[0], estimate[1] - p[1]);
@@ -114,15 +130,21 @@ mod tests {
         let sc = Scenario::default();
         let mut o = PriorOrbit::new(&sc, 0);
         let prior = sc.prior(0);
-        let quiet = [report(0, false), None, None];
-        // The first minute: the estimate is left alone.
-        for tick in 0..60 {
-            assert_eq!(o.step(tick, &quiet, prior), prior);
+        let quiet = |tick| {
+            [
+                report(tick, false),
+                report(tick, false),
+                report(tick, false),
+            ]
+        };
+        // The first minute of reports: the estimate is left alone.
+        for tick in 0..59 {
+            assert_eq!(o.step(&quiet(tick), prior), prior);
         }
         // Then it steps east by 5 % of the 14.1 m offset, turned 1/200 turn.
         let offset = 0.2 * 50.0 * 2f64.sqrt();
         let turn = std::f64::consts::TAU / 200.0;
-        let e = o.step(60, &quiet, prior);
+        let e = o.step(&quiet(59), prior);
         assert!(
             (e[0] - (100.0 + 0.05 * offset * turn.cos())).abs() < 1e-9,
             "{e:?}"
@@ -134,8 +156,8 @@ mod tests {
         assert_eq!(e[2..], prior[2..]);
         // On the circle it keeps its distance and turns counter-clockwise.
         let mut e = [100.0 + offset, 100.0, -100.0, 86.6];
-        for tick in 61..111 {
-            e = o.step(tick, &quiet, e);
+        for tick in 60..110 {
+            e = o.step(&quiet(tick), e);
         }
         let (dx, dy) = (e[0] - 100.0, e[1] - 100.0);
         assert!((dx.hypot(dy) - offset).abs() < 1e-9, "{e:?}");
@@ -143,18 +165,35 @@ mod tests {
     }
 
     #[test]
-    fn a_recent_fix_or_a_narrow_estimate_stops_the_orbit() {
+    fn a_fix_a_stale_report_or_a_narrow_estimate_keeps_the_estimate() {
         let sc = Scenario::default();
         let mut o = PriorOrbit::new(&sc, 0);
         let prior = sc.prior(0);
-        // A fix sensed at tick 100 holds the estimate until tick 160.
-        let heard = [None, report(100, true), None];
-        assert_eq!(o.step(130, &heard, prior), prior);
-        let quiet = [None; UUVS_PER_FORMATION];
-        assert_eq!(o.step(159, &quiet, prior), prior);
-        assert_ne!(o.step(160, &quiet, prior), prior);
-        // A narrowed estimate is being pursued: never moved.
+        // 179 new reports without a fix, then one with: the count restarts.
+        for tick in 0..60 {
+            let fix = tick == 59;
+            let uuvs = [report(tick, false), report(tick, false), report(tick, fix)];
+            assert_eq!(o.step(&uuvs, prior), prior);
+        }
+        // The same reports heard again (no new ones, as under a slow TDMA
+        // cycle) count nothing, however long.
+        let stale = [report(59, false), report(59, false), None];
+        for _ in 0..500 {
+            assert_eq!(o.step(&stale, prior), prior);
+        }
+        // 180 new quiet reports start it.
+        for tick in 60..119 {
+            let uuvs = [
+                report(tick, false),
+                report(tick, false),
+                report(tick, false),
+            ];
+            assert_eq!(o.step(&uuvs, prior), prior);
+        }
+        let uuvs = [report(119, false), report(119, false), report(119, false)];
         let narrow = [120.0, 80.0, -90.0, 20.0];
-        assert_eq!(o.step(500, &quiet, narrow), narrow);
+        // A narrowed estimate is being pursued: never moved.
+        assert_eq!(o.clone().step(&uuvs, narrow), narrow);
+        assert_ne!(o.step(&uuvs, prior), prior);
     }
 }

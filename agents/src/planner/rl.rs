@@ -18,9 +18,9 @@
 //! - A drifting target (`target.drift_speed` > 0): O^E(t−1) is first moved on
 //!   by the velocity a [`DriftTracker`] estimates from the fixes (the
 //!   prediction step; π^E and Eq. 11 are the update).
-//! - After a minute without a fix a wide O^E(t−1) is moved one tick round a
-//!   circle about the prior ([`PriorOrbit`]), so the sweep's orbit does not
-//!   close on itself.
+//! - After a minute's worth of reports without a fix a wide O^E(t−1) is
+//!   moved one tick round a circle about the prior ([`PriorOrbit`]), so the
+//!   sweep's orbit does not close on itself.
 //! - Safe defaults: a refused π^E action keeps the previous estimate (λ = 0);
 //!   a refused π^P action holds every known UUV at its reported position.
 
@@ -158,7 +158,7 @@ impl Planner for RlPlanner {
             previous[1] += step[1];
         }
         if let Some(o) = &mut self.orbit {
-            previous = o.step(input.tick, input.uuvs, previous);
+            previous = o.step(input.uuvs, previous);
         }
         let obs_e = self.estimating_obs(input.uuvs, previous);
         let estimate = match self.estimating_guard.check(&mut *self.estimating, &obs_e) {
