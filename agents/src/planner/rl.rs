@@ -313,7 +313,7 @@ mod tests {
             // π^E keeps the previous estimate (λ = 0); π^P holds still.
             let mut p = RlPlanner::for_formation(
                 Box::new(Fixed(Ok(vec![0.0, 0.0, -100.0, 10.0, 0.0]))),
-                Box::new(Fixed(Ok(vec![100.0, 100.0, -100.0].repeat(3)))),
+                Box::new(Fixed(Ok([100.0, 100.0, -100.0].repeat(3)))),
                 &sc,
                 0,
             );
