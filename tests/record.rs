@@ -278,8 +278,9 @@ fn the_standalone_recorder_hears_what_the_sim_recorded() {
             a["wire"], b["wire"]
         );
     }
-    // Usually the last tick's at most; under load more: a cold CI run, five
-    // such runs sharing 2 cores, heard 88.7 % of the actuators. Ask for 80 %.
+    // Usually the last tick's at most; under load more: a cold CI run, this
+    // binary's five tests sharing 2 cores, heard 88.7 % of the actuators.
+    // Ask for 80 %.
     for k in ["actuators", "tx"] {
         let (sim, out) = (u(&a["wire"][k]), u(&b["wire"][k]));
         assert!(
