@@ -407,8 +407,11 @@ fn only_the_operator_certificate_overrides() {
             "--trace",
             "--clock",
             "realtime",
+            // 10 ms a tick: at 200× (5 ms) a cold-built, loaded machine once
+            // ran every actuator one tick late, and the point mass overshot
+            // the operator's point on every tick.
             "--speed",
-            "200",
+            "100",
         ],
     );
     let agents = d.agents();
@@ -452,7 +455,7 @@ fn only_the_operator_certificate_overrides() {
         "{} ticks after {t1}",
         trace.len()
     );
-    // Real time on a loaded machine: an actuator that misses its 5 ms tick
+    // Real time on a loaded machine: an actuator that misses its 10 ms tick
     // leaves the last command on for one more tick, so a 2 m/s point mass may
     // overshoot by up to one tick's travel before it settles again. The UUV
     // must hold the operator's point on most ticks and never stray further.
