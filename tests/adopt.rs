@@ -68,7 +68,7 @@ fn a_pytorch_export_is_adopted_inspected_evaluated_and_run_over_zenoh() {
         "output      `output` float32 [1, 5] → `action` float32 [N, 5]",
         "actions     normalised: Clip(−1, 1), then low + (a + 1)·(high − low)/2 onto au [-0.4, 0.4]",
         "weights     moved into the file: 3 tensors",
-        "role        moving (contract 2)",
+        "role        moving (contract 3)",
         "format      ONNX IR 10, opset ai.onnx 18",
         "hhma.adopted_from = actor.onnx (from pytorch 2.5.0; normalised actions, clip)",
         "64 rows on onnxruntime: 0 outside the action bounds",

@@ -35,7 +35,7 @@
 //!     beside or behind them.
 
 use crate::actor::Actor;
-use crate::policy::Role;
+use crate::policy::{frame_origin, Role};
 use hhma_sim::config::Scenario;
 use hhma_sim::geom::Vec3;
 use hhma_sim::sonar::{noise_level, polar, SonarConfig};
@@ -118,10 +118,11 @@ pub(crate) fn fix_sigma(sonar: &SonarConfig, pose: &[f32; 5], fix: [f32; 3], pre
 
 impl HomingRules {
     /// The rules for formation `f` of `sc`: its prior ([`Scenario::prior`])
-    /// moved into the formation frame, and the scenario's sonar.
+    /// moved into the formation frame ([`frame_origin`]), and the scenario's
+    /// sonar.
     pub fn new(sc: &Scenario, f: usize) -> Self {
         let [x, y, z, r] = sc.prior(f);
-        let o = sc.formations[f].origin;
+        let o = frame_origin(sc, f);
         let (lo, hi) = sc.target_box_of(f);
         let half_diagonal = ((hi.x - lo.x).hypot(hi.y - lo.y) / 2.0) as f32;
         let range = sc.sonar.range as f32;
@@ -318,10 +319,11 @@ mod tests {
         });
         sc.region.target_max[0] = 350.0;
         // Formation 1 owns x ∈ [200, 400]: its part of the target region is
-        // x ∈ [200, 350], centred 75 m into its own frame.
+        // x ∈ [200, 350], centred at the middle of its frame ([`frame_origin`]
+        // is 25 m west of its corner).
         let rules = HomingRules::new(&sc, 1);
         let r = (150.0f32.powi(2) + 2.0 * 100.0f32.powi(2)).sqrt() / 2.0;
-        let want = [75.0, 100.0, -100.0, r];
+        let want = [100.0, 100.0, -100.0, r];
         assert!(
             (0..4).all(|k| (rules.prior[k] - want[k]).abs() < 1e-3),
             "{:?}",

@@ -6,9 +6,11 @@
 //! - Observations come from the UUVs' last reports (what the USV actually
 //!   knows, possibly stale under degraded links). A UUV never heard from
 //!   contributes zeros.
-//! - Positions are in the formation's frame: x and y relative to the
-//!   formation origin (0 for the paper's single formation), so one policy
-//!   serves every formation of a scenario; MTPs are shifted back.
+//! - Positions are in the formation's frame: x and y relative to
+//!   [`frame_origin`], which puts the formation's prior centre at the middle
+//!   of its box (the formation's origin, 0, for the paper's single
+//!   formation), so one policy serves every formation of a scenario; MTPs
+//!   are shifted back.
 //! - κ = [β, sx, sy, sz] with the sonar fix in the (formation) earth frame,
 //!   zeros when not detected (docs/architecture.md#sonar).
 //! - Eq. 11 is applied here, in the computer, not in the graph: [O^E(t),
@@ -28,7 +30,7 @@ use super::drift::DriftTracker;
 use super::orbit::PriorOrbit;
 use super::{Plan, PlanInput, Planner, UuvView};
 use crate::actor::{Actor, Guard};
-use crate::policy::Role;
+use crate::policy::{frame_origin, Role};
 use hhma_links::msg::UuvReport;
 use hhma_sim::config::Scenario;
 use hhma_sim::world::UUVS_PER_FORMATION;
@@ -51,7 +53,7 @@ pub fn blend(previous: [f64; 4], action: &[f32]) -> [f64; 4] {
 }
 
 impl RlPlanner {
-    /// A planner for the formation whose cube starts at `origin` (x, y).
+    /// A planner whose policies' frame has its origin at `origin` (x, y).
     pub fn new(estimating: Box<dyn Actor>, planning: Box<dyn Actor>, origin: [f64; 2]) -> Self {
         RlPlanner {
             estimating,
@@ -64,7 +66,7 @@ impl RlPlanner {
         }
     }
 
-    /// The planner for formation `f` of `sc`: its origin, the orbit of a
+    /// The planner for formation `f` of `sc`: its frame, the orbit of a
     /// fix-less estimate about its prior, and a drift tracker when the
     /// scenario's target drifts. Every runner (eval, agents, trainer, replay)
     /// builds its rl pipeline through this.
@@ -77,7 +79,7 @@ impl RlPlanner {
         RlPlanner {
             drift: DriftTracker::for_scenario(sc),
             orbit: Some(PriorOrbit::new(sc, f)),
-            ..RlPlanner::new(estimating, planning, sc.formations[f].origin)
+            ..RlPlanner::new(estimating, planning, frame_origin(sc, f))
         }
     }
 

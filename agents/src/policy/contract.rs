@@ -13,6 +13,7 @@ use std::ops::RangeInclusive;
 use std::str::FromStr;
 
 use super::PolicyError;
+use hhma_sim::config::Scenario;
 
 /// Name of the single graph input: float32 `[N, obs_dim]`, physical units.
 pub const INPUT_NAME: &str = "obs";
@@ -24,9 +25,17 @@ pub const META_ROLE: &str = "hhma.role";
 pub const META_CONTRACT: &str = "hhma.contract";
 /// `metadata_props` key naming the observation fields in order, comma separated.
 pub const META_OBS_LAYOUT: &str = "hhma.obs_layout";
-/// The contract version this runtime implements; bumped on any change of
-/// names, shapes, layouts or units so old files are refused, not misread.
-pub const CONTRACT_VERSION: &str = "2";
+/// The contract version this runtime implements and the exporter declares;
+/// bumped on any change of names, shapes, layouts, units or frames so old
+/// files are refused, not misread (unless [`COMPATIBLE_CONTRACTS`] says why
+/// they read the same).
+pub const CONTRACT_VERSION: &str = "3";
+/// The versions a file may declare. Contract 3 moved π^E and π^P's frame
+/// origin from the formation's corner to the point that centres the
+/// formation's prior in its cube ([`frame_origin`]); the two coincide on
+/// every formation whose part of the target region is centred in its box
+/// (the paper's), so a contract 2 file reads the same numbers there.
+pub const COMPATIBLE_CONTRACTS: [&str; 2] = ["2", CONTRACT_VERSION];
 /// Default-domain (`ai.onnx`) opsets a policy file may import: the ones both
 /// engines are verified to run (agents/tests/policy_opsets.rs). 17 is the
 /// exporter's; 18–21 are what PyTorch's exporters write.
@@ -35,6 +44,19 @@ pub const OPSETS: RangeInclusive<i64> = 17..=21;
 pub const RETRAIN_HINT: &str = "contract 1 policies saw π^M positions in the earth frame; \
 retrain with `hhma train moving` / `hhma train search` or re-export with the new layouts \
 (docs/architecture.md#policy-contract)";
+
+/// Where formation `f`'s π^E and π^P frame has its origin (x, y, earth frame):
+/// the point that puts the formation's prior centre ([`Scenario::prior`]) at
+/// the middle of its box, so that a policy sees its formation's part of the
+/// target region where it learnt to search it, wherever that part lies in
+/// the box. For the paper's single formation it is the formation's origin;
+/// for formation 0 of two side by side, whose part of the region reaches its
+/// box's edge, 25 m east of it.
+pub fn frame_origin(sc: &Scenario, f: usize) -> [f64; 2] {
+    let [x, y, ..] = sc.prior(f);
+    let [bx, by, _] = sc.region.uuv_box;
+    [x - bx / 2.0, y - by / 2.0]
+}
 
 /// The three policies of the paper's mission division (Sec. IV).
 ///
@@ -146,8 +168,8 @@ impl Role {
                  no absolute position"
             }
             Role::Estimating | Role::Planning => {
-                "the formation frame: x, y from the formation's origin, z the depth (≤ 0); \
-                 actions in the same frame, inside the formation's 200 m cube"
+                "the formation frame: x, y from the point that centres the formation's prior \
+                 in its 200 m cube, z the depth (≤ 0); actions in the same frame, inside that cube"
             }
         }
     }
@@ -261,6 +283,24 @@ impl fmt::Display for Contract {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The paper's formation keeps its corner; two side by side each get
+    /// the origin that puts their part of the target region's centre at
+    /// (100, 100), where the policies learnt to search.
+    #[test]
+    fn the_frame_centres_each_formations_prior_in_its_box() {
+        let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let load = |name| Scenario::from_file(&configs.join(name)).unwrap();
+        assert_eq!(frame_origin(&load("paper.toml"), 0), [0.0, 0.0]);
+        let two = load("two-formations.toml");
+        assert_eq!(frame_origin(&two, 0), [25.0, 0.0]);
+        assert_eq!(frame_origin(&two, 1), [175.0, 0.0]);
+        for f in 0..2 {
+            let [x, y, ..] = two.prior(f);
+            let [ox, oy] = frame_origin(&two, f);
+            assert_eq!([x - ox, y - oy], [100.0, 100.0]);
+        }
+    }
 
     #[test]
     fn layouts_and_bounds_match_dimensions() {

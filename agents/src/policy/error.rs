@@ -7,7 +7,7 @@
 use std::path::PathBuf;
 
 use super::contract::{
-    Role, CONTRACT_VERSION, INPUT_NAME, META_CONTRACT, META_OBS_LAYOUT, META_ROLE, OPSETS,
+    Role, COMPATIBLE_CONTRACTS, INPUT_NAME, META_CONTRACT, META_OBS_LAYOUT, META_ROLE, OPSETS,
     OUTPUT_NAME, RETRAIN_HINT,
 };
 use super::runtime::Backend;
@@ -52,7 +52,7 @@ pub enum PolicyError {
     },
 
     /// `hhma.contract` is missing or names a version this runtime does not implement.
-    #[error("{}: `{META_CONTRACT}` is {}, this runtime implements contract {CONTRACT_VERSION}; {RETRAIN_HINT}", path.display(), found.as_deref().map_or("missing".to_string(), |v| format!("{v:?}")))]
+    #[error("{}: `{META_CONTRACT}` is {}, this runtime reads contract {}; {RETRAIN_HINT}", path.display(), found.as_deref().map_or("missing".to_string(), |v| format!("{v:?}")), COMPATIBLE_CONTRACTS.join(" or "))]
     ContractVersion {
         path: PathBuf,
         found: Option<String>,

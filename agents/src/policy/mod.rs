@@ -17,7 +17,7 @@ pub mod model;
 pub mod runtime;
 
 pub use adopt::{adopt, ActionScale, Adoption, Inlined, Squash};
-pub use contract::Role;
+pub use contract::{frame_origin, Role};
 pub use error::PolicyError;
 pub use export::{export_onnx, Dense, MlpPolicy};
 pub use files::{PolicyFiles, MODELS_DIR};

@@ -16,7 +16,7 @@ use onnx_proto::{
 use prost::Message;
 
 use super::contract::{
-    Role, CONTRACT_VERSION, INPUT_NAME, META_CONTRACT, META_OBS_LAYOUT, META_ROLE, OPSETS,
+    Role, COMPATIBLE_CONTRACTS, INPUT_NAME, META_CONTRACT, META_OBS_LAYOUT, META_ROLE, OPSETS,
     OUTPUT_NAME,
 };
 use super::PolicyError;
@@ -134,7 +134,7 @@ pub(crate) fn validate(
         });
     }
     let contract_version = meta(META_CONTRACT)
-        .filter(|v| *v == CONTRACT_VERSION)
+        .filter(|v| COMPATIBLE_CONTRACTS.contains(v))
         .ok_or_else(|| PolicyError::ContractVersion {
             path: path_buf(),
             found: meta(META_CONTRACT).map(str::to_string),

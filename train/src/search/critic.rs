@@ -1,6 +1,7 @@
 //! The centralised critics' input: the 49 floats both MPRL critics read, laid
 //! out by name (see the module docs of [`crate::search`]).
 
+use hhma_agents::policy::frame_origin;
 use hhma_sim::geom::Vec3;
 use hhma_sim::sonar::{in_sector, polar};
 use hhma_sim::world::{World, UUVS_PER_FORMATION};
@@ -41,13 +42,13 @@ pub(crate) struct CriticState {
 impl CriticState {
     /// Formation `f`'s state in `world` with `estimate` (O^E, r^E, earth
     /// frame) in its slot. Positions are in the formation's frame (x and y
-    /// relative to its origin), as the policies see them, so one critic
+    /// relative to [`frame_origin`]), as the policies see them, so one critic
     /// layout serves every formation of a scenario.
     pub fn of(world: &World, f: usize, estimate: [f64; 4]) -> Self {
         let snap = world.snapshot();
         let sc = world.scenario();
         let sonar = &sc.sonar;
-        let [ox, oy] = sc.formations[f].origin;
+        let [ox, oy] = frame_origin(sc, f);
         let local = |p: [f64; 3]| [(p[0] - ox) as f32, (p[1] - oy) as f32, p[2] as f32];
         let uuvs = &snap.uuvs[f * UUVS_PER_FORMATION..(f + 1) * UUVS_PER_FORMATION];
         let target = Vec3::from(snap.target);

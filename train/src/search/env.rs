@@ -10,7 +10,7 @@ use crate::TrainError;
 use hhma_agents::actor::Actor;
 use hhma_agents::mission::{moving_controller, Crew, Mission};
 use hhma_agents::planner::{Planner, RlPlanner};
-use hhma_agents::policy::{MlpPolicy, Policy, Role};
+use hhma_agents::policy::{frame_origin, MlpPolicy, Policy, Role};
 use hhma_links::rng::stream;
 use hhma_sim::config::Scenario;
 use hhma_sim::world::{Starts, UUVS_PER_FORMATION};
@@ -147,8 +147,8 @@ fn lane_stream(base: &str, f: usize) -> Cow<'_, str> {
 }
 
 /// The random O^E(0), r^E(0) of formation `f` in episode `key` when the run
-/// asks for one (earth frame, for the formation at `origin`): uniform over
-/// π^E's action bounds, from its own stream so every other draw stays in
+/// asks for one (earth frame, for the formation whose frame starts at
+/// `origin`): uniform over π^E's action bounds, from its own stream so every other draw stays in
 /// place.
 fn initial_estimate(
     cfg: &SearchTrainConfig,
@@ -289,8 +289,8 @@ impl SearchEnv {
         };
         let world_seed = stream(cfg.seed, "train.search.episode", key).next_u64();
         let mut mission = Mission::new(sh.sc, world_seed, crew, false);
-        for (f, formation) in formations.iter().enumerate() {
-            if let Some(e) = initial_estimate(cfg, key, f, formation.origin) {
+        for f in 0..formations.len() {
+            if let Some(e) = initial_estimate(cfg, key, f, frame_origin(sh.sc, f)) {
                 mission.usv_mut(f).set_estimate(e);
             }
         }
