@@ -7,7 +7,10 @@
 //! region, whatever the sweep circle's radius); a target off that orbit is
 //! never in a sonar's sector (with a 40 m sonar, 8 % of episodes found nothing
 //! in 1000 s). Moving the centre slowly on a circle about the prior's opens
-//! the orbit. It starts only after a minute's worth of reports without a fix
+//! the orbit. The circle starts 14 m out and widens by as much each turn to
+//! 35 m, then narrows back, so that the sweep reaches the region's corners
+//! in time (a 40 m sonar missed 1.3 % of targets in 1000 s with one fixed
+//! 14 m circle, none with this). It starts only after a minute's worth of reports without a fix
 //! ([`STALL_S`] of every UUV reporting each tick), so a search that detects
 //! early runs as before; counting reports rather than seconds keeps it off
 //! where reports are rare (a TDMA cycle of 40 s at 80 bit/s), where moving
@@ -20,9 +23,12 @@ use hhma_sim::world::UUVS_PER_FORMATION;
 /// Seconds of reports from every UUV without a fix before the centre starts
 /// to move.
 const STALL_S: f64 = 60.0;
-/// The circle's radius as a fraction of the target region's horizontal
-/// half-diagonal (14 m on the paper's region).
+/// The circle's first radius as a fraction of the target region's
+/// horizontal half-diagonal (14 m on the paper's region), and how much it
+/// widens each turn.
 const OFFSET: f64 = 0.2;
+/// The widest circle, as the same fraction (35 m on the paper's region).
+const WIDEST: f64 = 0.5;
 /// Fraction of the gap to that radius the centre closes per tick.
 const APPROACH: f64 = 0.05;
 /// One turn (s).
@@ -45,6 +51,10 @@ pub struct PriorOrbit {
     counted: [Option<u64>; UUVS_PER_FORMATION],
     /// New reports since the last one with a fix.
     quiet: u64,
+    /// Ticks the centre has circled since the orbit last started.
+    circled: u64,
+    /// The widest circle's radius (m); `offset` is the narrowest's.
+    widest: f64,
 }
 
 impl PriorOrbit {
@@ -52,14 +62,27 @@ impl PriorOrbit {
     pub fn new(sc: &Scenario, f: usize) -> Self {
         let (lo, hi) = sc.target_box_of(f);
         let dt = sc.mission.dt;
+        let half_diagonal = (hi.x - lo.x).hypot(hi.y - lo.y) / 2.0;
         PriorOrbit {
             prior: sc.prior(f),
-            offset: OFFSET * (hi.x - lo.x).hypot(hi.y - lo.y) / 2.0,
+            offset: OFFSET * half_diagonal,
             turn: std::f64::consts::TAU * dt / PERIOD_S,
             stall_reports: (STALL_S / dt).ceil() as u64 * UUVS_PER_FORMATION as u64,
             counted: [None; UUVS_PER_FORMATION],
             quiet: 0,
+            circled: 0,
+            widest: WIDEST * half_diagonal,
         }
+    }
+
+    /// The circle's radius after `circled` ticks round it: from the offset
+    /// it widens by one offset a turn to the widest, then narrows back at the
+    /// same pace, and so on.
+    fn radius(&self) -> f64 {
+        let span = self.widest - self.offset;
+        let out = self.offset * self.circled as f64 * self.turn / std::f64::consts::TAU;
+        let phase = out % (2.0 * span);
+        self.offset + span - (span - phase).abs()
     }
 
     /// `estimate` (the USV's previous one) as π^E is to see it, given the
@@ -83,7 +106,11 @@ impl PriorOrbit {
             };
         }
         let p = self.prior;
-        if self.quiet < self.stall_reports || estimate[3] < WIDE * p[3] {
+        if self.quiet < self.stall_reports {
+            self.circled = 0;
+            return estimate;
+        }
+        if estimate[3] < WIDE * p[3] {
             return estimate;
         }
         let (dx, dy) = (estimate[0] - p[0], estimate[1] - p[1]);
@@ -93,7 +120,8 @@ impl PriorOrbit {
         } else {
             (1.0, 0.0)
         };
-        let len = d + APPROACH * (self.offset - d);
+        let len = d + APPROACH * (self.radius() - d);
+        self.circled += 1;
         let (sin, cos) = self.turn.sin_cos();
         [
             p[0] + len * (cos * ux - sin * uy),
@@ -154,14 +182,38 @@ mod tests {
             "{e:?}"
         );
         assert_eq!(e[2..], prior[2..]);
-        // On the circle it keeps its distance and turns counter-clockwise.
+        // On the circle it turns counter-clockwise, widening as it goes.
         let mut e = [100.0 + offset, 100.0, -100.0, 86.6];
         for tick in 60..110 {
             e = o.step(&quiet(tick), e);
         }
         let (dx, dy) = (e[0] - 100.0, e[1] - 100.0);
-        assert!((dx.hypot(dy) - offset).abs() < 1e-9, "{e:?}");
+        let d = dx.hypot(dy);
+        assert!(d > offset && d < 1.25 * offset, "{e:?}");
         assert!((dy.atan2(dx) - 50.0 * turn).abs() < 1e-9, "{e:?}");
+    }
+
+    /// The circle widens by one offset a turn from 0.2 to 0.5 of the
+    /// half-diagonal (a turn and a half), then narrows back as fast.
+    #[test]
+    fn the_circle_widens_to_the_widest_and_back() {
+        let mut o = PriorOrbit::new(&Scenario::default(), 0);
+        let half_diagonal = 50.0 * 2f64.sqrt();
+        let radius_after = |o: &mut PriorOrbit, ticks| {
+            o.circled = ticks;
+            o.radius() / half_diagonal
+        };
+        for (ticks, want) in [
+            (0, 0.2),
+            (100, 0.3),
+            (300, 0.5),
+            (450, 0.35),
+            (600, 0.2),
+            (700, 0.3),
+        ] {
+            let r = radius_after(&mut o, ticks);
+            assert!((r - want).abs() < 1e-9, "after {ticks} ticks: {r}");
+        }
     }
 
     #[test]
