@@ -380,6 +380,34 @@ fn eval_runs_the_rl_planner_end_to_end_on_fixture_policies() {
     assert!(stdout.contains("Our Method (`rl`)"), "{stdout}");
 }
 
+/// Two formations side by side: formation 0's part of the target region
+/// reaches its box's east edge, and seed 33's target lies 10 m from it. In a
+/// frame from the box's corner the shipped pair hovered 20 m short of it for
+/// 1000 s; with the prior centred in the frame (contract 3) it is found in
+/// 96 s.
+#[test]
+fn the_shipped_pair_finds_a_target_at_a_formations_box_edge() {
+    let d = scratch("edge");
+    let out = hhma(&[
+        "episode",
+        "--config",
+        "configs/two-formations.toml",
+        "--planner",
+        "rl",
+        "--seed",
+        "33",
+        "--max-time",
+        "300",
+        "--json",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let v: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    assert_eq!(v["success"], true, "{v}");
+}
+
 /// A search training run of two short iterations (one cloning, one MPRL
 /// each way), two environments and a two-episode evaluation.
 const SHORT_SEARCH: [&str; 10] = [
