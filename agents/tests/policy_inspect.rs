@@ -2,7 +2,7 @@
 
 mod policy_support;
 
-use hhma_agents::policy::contract::META_ROLE;
+use hhma_agents::policy::contract::{CONTRACT_VERSION, META_ROLE};
 use hhma_agents::policy::{inspect, Backend, CrossCheck, PolicyError, Role};
 use policy_support::{edit_model, exported, set_metadata, HIDDEN};
 
@@ -13,7 +13,7 @@ fn inspect_reports_contract_parameters_and_backend_agreement() {
         let (_, path) = exported(dir.path(), role, 3);
         let report = inspect(&path).unwrap();
         assert_eq!(report.model.role, role);
-        assert_eq!(report.model.contract_version, "2");
+        assert_eq!(report.model.contract_version, CONTRACT_VERSION);
         let (o, h1, h2, a) = (role.obs_dim(), HIDDEN[0], HIDDEN[1], role.act_dim());
         let weights = o * h1 + h1 + h1 * h2 + h2 + h2 * a + a;
         assert_eq!(
@@ -35,7 +35,7 @@ fn inspect_reports_contract_parameters_and_backend_agreement() {
         }
         let text = report.to_string();
         for needle in [
-            format!("role        {role} (contract 2)"),
+            format!("role        {role} (contract {CONTRACT_VERSION})"),
             format!("float32 [N, {o}]"),
             "opset ai.onnx 17".to_string(),
             "hhma.obs_layout".to_string(),

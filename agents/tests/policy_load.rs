@@ -212,6 +212,10 @@ fn other_contract_version_is_refused() {
         err.to_string().contains("retrain"),
         "says how to fix it: {err}"
     );
+    // Contract 2 reads as 3 wherever the prior is centred: still loaded.
+    edit_model(&path, |m| set_metadata(m, META_CONTRACT, Some("2")));
+    let p = Policy::load(&path, Role::Moving, Backend::Auto).unwrap();
+    assert_eq!(p.info().contract_version, "2");
 }
 
 #[test]
