@@ -3,6 +3,7 @@
 
 mod common;
 
+use common::nodes::last_json;
 use common::{hhma, scratch};
 use std::path::Path;
 use std::process::Output;
@@ -402,9 +403,7 @@ fn the_shipped_pair_finds_a_target_at_a_formations_box_edge() {
         "--out",
         d.to_str().unwrap(),
     ]);
-    assert_ok(&out);
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let v: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    let v = last_json(&out);
     assert_eq!(v["success"], true, "{v}");
 }
 

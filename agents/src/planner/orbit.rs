@@ -10,11 +10,12 @@
 //! the orbit. The circle starts 14 m out and widens by as much each turn to
 //! 35 m, then narrows back, so that the sweep reaches the region's corners
 //! in time (a 40 m sonar missed 1.3 % of targets in 1000 s with one fixed
-//! 14 m circle, none with this). It starts only after a minute's worth of reports without a fix
-//! ([`STALL_S`] of every UUV reporting each tick), so a search that detects
-//! early runs as before; counting reports rather than seconds keeps it off
-//! where reports are rare (a TDMA cycle of 40 s at 80 bit/s), where moving
-//! the centre between two waypoints cost a tenth of the finds.
+//! 14 m circle, none with this). It starts only after a minute's worth of
+//! reports without a fix ([`STALL_S`] of every UUV reporting each tick), so
+//! a search that detects early runs as before; counting reports rather than
+//! seconds keeps it off where reports are rare (a TDMA cycle of 40 s at
+//! 80 bit/s), where moving the centre between two waypoints cost a tenth of
+//! the finds.
 
 use super::UuvView;
 use hhma_sim::config::Scenario;

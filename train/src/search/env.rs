@@ -148,8 +148,8 @@ fn lane_stream(base: &str, f: usize) -> Cow<'_, str> {
 
 /// The random O^E(0), r^E(0) of formation `f` in episode `key` when the run
 /// asks for one (earth frame, for the formation whose frame starts at
-/// `origin`): uniform over π^E's action bounds, from its own stream so every other draw stays in
-/// place.
+/// `origin`): uniform over π^E's action bounds, from its own stream so every
+/// other draw stays in place.
 fn initial_estimate(
     cfg: &SearchTrainConfig,
     key: u64,
