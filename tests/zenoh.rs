@@ -20,7 +20,7 @@ fn compare(planner: &str, seed: u64, episodes: u64, max_time: &str) {
 
 /// [`compare`] with `extra` flags for both runs; the Zenoh run's summary.
 fn compare_with(planner: &str, seed: u64, episodes: u64, max_time: &str, extra: &[&str]) -> Value {
-    let d = scratch(&format!("same-{planner}-{}", extra.len()));
+    let d = scratch(&format!("same-{planner}-{seed}-{}", extra.len()));
     let common = [
         "run",
         "--planner",
