@@ -4,9 +4,13 @@
 //!
 //! Under degraded links it plans on the last report it received from each UUV
 //! (the planner sees the report's age); a UUV it has never heard from gets no MTP.
+//! A USV that has heard from none of its UUVs for [`SILENCE_TIMEOUT_S`] since the
+//! start makes for the surface over the rally point, where UUVs that never heard
+//! it go too ([`rally_point`]).
 
 use crate::outbox::{to_f32, Outbox, Outgoing};
 use crate::planner::{PlanInput, Planner, UuvView};
+use crate::uuv::{rally_point, SILENCE_TIMEOUT_S};
 use hhma_links::mac::Modem;
 use hhma_links::msg::{Command, FormationSummary, LinkMsg, MtpCommand, OverrideAction, UsvSensors};
 use hhma_links::{wire, VehicleId};
@@ -35,6 +39,8 @@ pub struct UsvComputer {
     /// Its acoustic modem: an MTP waits (and is re-planned) while it is busy.
     modem: Modem,
     dt: f64,
+    /// Where it goes while it has never heard a UUV ([`rally_point`]).
+    rally: Vec2,
 }
 
 impl UsvComputer {
@@ -51,6 +57,7 @@ impl UsvComputer {
             mtp_override: [None; UUVS_PER_FORMATION],
             modem: Modem::new(&sc.links.acoustic, VehicleId::Usv { f }),
             dt: sc.mission.dt,
+            rally: rally_point(sc, f as usize).xy(),
         }
     }
 
@@ -173,10 +180,12 @@ impl UsvComputer {
             .map(|v| v.position().into())
             .collect();
         let here = Vec2::new(s.pose[0], s.pose[1]);
-        let want = if known.is_empty() {
-            Vec2::zeros()
-        } else {
+        let want = if !known.is_empty() {
             (formation_point(&known, self.d_max).0 - here) * STATION_GAIN
+        } else if tick as f64 * self.dt > SILENCE_TIMEOUT_S {
+            (self.rally - here) * STATION_GAIN
+        } else {
+            Vec2::zeros()
         };
         frames.push(Outgoing {
             dst: VehicleId::Uav,
@@ -220,5 +229,47 @@ impl UsvComputer {
             overridden: self.estimate_override.is_some()
                 || self.mtp_override.iter().any(Option::is_some),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planner::Oracle;
+    use hhma_links::msg::UuvReport;
+
+    fn sensors_at(x: f64, y: f64) -> UsvSensors {
+        UsvSensors {
+            pose: [x, y, 0.0],
+            vel: [0.0; 3],
+            oracle_target: None,
+        }
+    }
+
+    fn velocity(out: &Outbox) -> [f64; 2] {
+        match out.command {
+            Command::UsvVelocity(v) => v,
+            ref c => panic!("not a USV command: {c:?}"),
+        }
+    }
+
+    /// Hearing none of its UUVs, the USV waits a minute, then makes for the
+    /// surface over the rally point; a report brings it back to Eq. 7.
+    #[test]
+    fn a_usv_that_hears_no_uuv_makes_for_the_rally_point() {
+        let sc = Scenario::default();
+        let mut c = UsvComputer::new(0, &sc, Box::new(Oracle));
+        let s = sensors_at(0.0, 100.0);
+        assert_eq!(velocity(&c.step(60, &s, &[])), [0.0, 0.0]);
+        let [vx, vy] = velocity(&c.step(61, &s, &[]));
+        assert!(vx > 0.0 && vy == 0.0, "east, to (100, 100): {vx}, {vy}");
+        let report = LinkMsg::Report(UuvReport {
+            tick: 62,
+            pose: [0.0, 100.0, -50.0, 0.0, 0.0],
+            vel: [0.0; 5],
+            kappa: [0.0; 4],
+        });
+        let out = c.step(62, &s, &[(VehicleId::Uuv { f: 0, i: 1 }, report)]);
+        assert_eq!(velocity(&out), [0.0, 0.0], "over its one UUV already");
     }
 }

@@ -5,6 +5,13 @@
 //! rest where it is) until a command arrives again. Holding is the safe choice: it
 //! keeps the vehicle inside the area its USV last saw it in, so the USV — which
 //! moves to stay in range of its last reports — can find it again.
+//!
+//! A UUV that has never heard its USV has no such area (its USV does not know
+//! where it is either): after `silence_timeout` it makes for the rally point, its
+//! formation's prior centre, and its USV goes to the surface over it
+//! ([`rally_point`]). Under a short acoustic range (the `harsh` preset's 150 m) a
+//! formation can start with every UUV out of its USV's reach, and without a rally
+//! it never moved at all.
 
 use crate::control::{ideal_step, GeometricController, MovingController};
 use crate::outbox::{to_f32, Outbox, Outgoing};
@@ -14,6 +21,17 @@ use hhma_links::{wire, VehicleId};
 use hhma_sim::config::{Motion, Scenario};
 use hhma_sim::geom::Vec3;
 use std::collections::VecDeque;
+
+/// Seconds without a message from the USV before a UUV holds station, or,
+/// if it never heard one, makes for the rally point.
+pub const SILENCE_TIMEOUT_S: f64 = 60.0;
+/// Where a formation's vehicles meet when they have never heard each other:
+/// the centre of its prior (x, y, z; the USV takes x, y). Both know it before
+/// the mission starts, and it is where the search begins.
+pub fn rally_point(sc: &Scenario, f: usize) -> Vec3 {
+    let [x, y, z, _] = sc.prior(f);
+    Vec3::new(x, y, z)
+}
 
 /// Settings of a UUV computer.
 #[derive(Clone, Debug)]
@@ -34,7 +52,7 @@ impl UuvSettings {
             ideal_speed: sc.mission.ideal_speed,
             dt: sc.mission.dt,
             reach_tolerance: 1.0,
-            silence_timeout: 60.0,
+            silence_timeout: SILENCE_TIMEOUT_S,
         }
     }
 }
@@ -54,6 +72,8 @@ pub struct UuvComputer {
     reached: VecDeque<[f32; 3]>,
     last_seq: Option<u32>,
     last_heard: Option<u64>,
+    /// Where it goes while it has never heard its USV ([`rally_point`]).
+    rally: Vec3,
     /// Its acoustic modem: a report is skipped while the previous one is on air.
     modem: Modem,
 }
@@ -82,6 +102,7 @@ impl UuvComputer {
             reached: VecDeque::new(),
             last_seq: None,
             last_heard: None,
+            rally: rally_point(sc, f as usize),
             modem: Modem::new(&sc.links.acoustic, id),
         }
     }
@@ -123,6 +144,14 @@ impl UuvComputer {
         }
     }
 
+    /// The command that drives straight for `point` (no queue kept).
+    fn towards(&mut self, s: &UuvSensors, point: Vec3) -> Command {
+        match self.set.motion {
+            Motion::Ideal => ideal_step(s, &[point], self.set.ideal_speed, self.set.dt).0,
+            Motion::Kinematic => Command::UuvAccel(self.controller.accel(s, &point, 0.0)),
+        }
+    }
+
     /// One tick: read the inbox, pick the command, report to the USV.
     /// `inbox` holds (sender, message) pairs; only the own USV's waypoints count.
     pub fn step(&mut self, tick: u64, s: &UuvSensors, inbox: &[(VehicleId, LinkMsg)]) -> Outbox {
@@ -132,17 +161,17 @@ impl UuvComputer {
                 self.last_heard = Some(tick);
             }
         }
-        let silent = match self.last_heard {
-            Some(t) => (tick - t) as f64 * self.set.dt > self.set.silence_timeout,
-            None => false,
-        };
+        let quiet = (tick - self.last_heard.unwrap_or(0)) as f64 * self.set.dt;
+        let silent = quiet > self.set.silence_timeout;
         let pos = Vec3::new(s.pose[0], s.pose[1], s.pose[2]);
         let path: Vec<Vec3> = self
             .queue
             .iter()
             .map(|w| Vec3::new(w[0] as f64, w[1] as f64, w[2] as f64))
             .collect();
-        let command = if silent || path.is_empty() {
+        let command = if silent && self.last_heard.is_none() {
+            self.towards(s, self.rally)
+        } else if silent || path.is_empty() {
             match self.set.motion {
                 Motion::Ideal => Command::UuvVelocity {
                     vel: [0.0; 3],
@@ -280,6 +309,43 @@ mod tests {
             "holds after 60 s of silence"
         );
         assert!(matches!(out.frames[0].msg, LinkMsg::Report(r) if r.tick == 61));
+    }
+
+    /// A UUV that never heard its USV makes for the rally point after 60 s;
+    /// one that did holds station after 60 s of silence, however long.
+    #[test]
+    fn a_uuv_that_never_heard_its_usv_makes_for_the_rally_point() {
+        let mut sc = Scenario::default();
+        sc.mission.motion = Motion::Ideal;
+        let here = Vec3::new(50.0, 50.0, -50.0);
+        let s = sensors_at(here);
+        let to_rally = (rally_point(&sc, 0) - here).normalize();
+        assert_eq!(rally_point(&sc, 0), Vec3::new(100.0, 100.0, -100.0));
+        let heading_for_rally = |cmd: Command| match cmd {
+            Command::UuvVelocity { vel, .. } => {
+                (Vec3::from(vel).normalize() - to_rally).norm() < 1e-9
+            }
+            _ => false,
+        };
+        let still = Command::UuvVelocity {
+            vel: [0.0; 3],
+            heading: s.pose[4],
+        };
+        let id = VehicleId::Uuv { f: 0, i: 1 };
+        let mut never = UuvComputer::new(id, &sc, None);
+        assert_eq!(never.step(60, &s, &[]).command, still);
+        assert!(heading_for_rally(never.step(61, &s, &[]).command));
+        // A command at last: it follows that, not the rally.
+        let away = MtpCommand {
+            seq: 0,
+            waypoints: vec![[0.0, 0.0, -50.0]],
+        };
+        let out = never.step(62, &s, &[(USV, LinkMsg::Mtp(away.clone()))]);
+        assert!(!heading_for_rally(out.command) && out.command != still);
+        let mut heard = UuvComputer::new(id, &sc, None);
+        heard.step(0, &s, &[(USV, LinkMsg::Mtp(away))]);
+        assert_eq!(heard.step(61, &s, &[]).command, still, "holds");
+        assert_eq!(heard.step(1000, &s, &[]).command, still, "still holds");
     }
 
     #[test]
