@@ -2,16 +2,17 @@
 //!
 //! Under degraded links it keeps following the last MTPs it heard; when it has heard
 //! nothing from its USV for `silence_timeout` seconds it holds station (brakes to
-//! rest where it is) until a command arrives again. Holding is the safe choice: it
-//! keeps the vehicle inside the area its USV last saw it in, so the USV — which
-//! moves to stay in range of its last reports — can find it again.
-//!
-//! A UUV that has never heard its USV has no such area (its USV does not know
-//! where it is either): after `silence_timeout` it makes for the rally point, its
-//! formation's prior centre, and its USV goes to the surface over it
-//! ([`rally_point`]). Under a short acoustic range (the `harsh` preset's 150 m) a
-//! formation can start with every UUV out of its USV's reach, and without a rally
-//! it never moved at all.
+//! rest where it is) until a command arrives again, which keeps it inside the area
+//! its USV last saw it in, where the USV (moving to stay in range of its last
+//! reports) may come back in range. After `rally_after` seconds of silence it
+//! gives that up and makes for the rally point, its formation's prior centre
+//! ([`rally_point`]): under a short acoustic range (the `harsh` preset's 150 m) a
+//! pursuit can carry a UUV out of reach at the region's edge, where holding kept
+//! it for the rest of the episode. A UUV that has never heard its USV has no such
+//! area (its USV does not know where it is either) and makes for the rally point
+//! after `silence_timeout`; its USV goes to the surface over it too. A formation
+//! can start with every UUV out of its USV's reach, and without a rally it never
+//! moved at all.
 
 use crate::control::{ideal_step, GeometricController, MovingController};
 use crate::outbox::{to_f32, Outbox, Outgoing};
@@ -25,6 +26,11 @@ use std::collections::VecDeque;
 /// Seconds without a message from the USV before a UUV holds station, or,
 /// if it never heard one, makes for the rally point.
 pub const SILENCE_TIMEOUT_S: f64 = 60.0;
+/// Seconds of silence after which a UUV that did hear its USV makes for the
+/// rally point. Twice the hold's timeout: under TDMA at 80 bit/s (a 40 s
+/// cycle) one lost command already means 80 s of silence, and rallying then
+/// (at 60 s) cost a sixth of the finds; at 120 s it costs none.
+pub const RALLY_AFTER_S: f64 = 2.0 * SILENCE_TIMEOUT_S;
 /// Where a formation's vehicles meet when they have never heard each other:
 /// the centre of its prior (x, y, z; the USV takes x, y). Both know it before
 /// the mission starts, and it is where the search begins.
@@ -43,6 +49,8 @@ pub struct UuvSettings {
     pub reach_tolerance: f64,
     /// Hold station after this long without a message from the USV (s).
     pub silence_timeout: f64,
+    /// Make for the rally point after this long without one (s).
+    pub rally_after: f64,
 }
 
 impl UuvSettings {
@@ -53,6 +61,7 @@ impl UuvSettings {
             dt: sc.mission.dt,
             reach_tolerance: 1.0,
             silence_timeout: SILENCE_TIMEOUT_S,
+            rally_after: RALLY_AFTER_S,
         }
     }
 }
@@ -72,7 +81,7 @@ pub struct UuvComputer {
     reached: VecDeque<[f32; 3]>,
     last_seq: Option<u32>,
     last_heard: Option<u64>,
-    /// Where it goes while it has never heard its USV ([`rally_point`]).
+    /// Where it goes once lost ([`rally_point`]).
     rally: Vec3,
     /// Its acoustic modem: a report is skipped while the previous one is on air.
     modem: Modem,
@@ -163,13 +172,14 @@ impl UuvComputer {
         }
         let quiet = (tick - self.last_heard.unwrap_or(0)) as f64 * self.set.dt;
         let silent = quiet > self.set.silence_timeout;
+        let lost = quiet > self.set.rally_after || (silent && self.last_heard.is_none());
         let pos = Vec3::new(s.pose[0], s.pose[1], s.pose[2]);
         let path: Vec<Vec3> = self
             .queue
             .iter()
             .map(|w| Vec3::new(w[0] as f64, w[1] as f64, w[2] as f64))
             .collect();
-        let command = if silent && self.last_heard.is_none() {
+        let command = if lost {
             self.towards(s, self.rally)
         } else if silent || path.is_empty() {
             match self.set.motion {
@@ -312,9 +322,10 @@ mod tests {
     }
 
     /// A UUV that never heard its USV makes for the rally point after 60 s;
-    /// one that did holds station after 60 s of silence, however long.
+    /// one that did holds station after 60 s of silence and makes for it
+    /// after 120 s.
     #[test]
-    fn a_uuv_that_never_heard_its_usv_makes_for_the_rally_point() {
+    fn a_lost_uuv_makes_for_the_rally_point() {
         let mut sc = Scenario::default();
         sc.mission.motion = Motion::Ideal;
         let here = Vec3::new(50.0, 50.0, -50.0);
@@ -345,7 +356,8 @@ mod tests {
         let mut heard = UuvComputer::new(id, &sc, None);
         heard.step(0, &s, &[(USV, LinkMsg::Mtp(away))]);
         assert_eq!(heard.step(61, &s, &[]).command, still, "holds");
-        assert_eq!(heard.step(1000, &s, &[]).command, still, "still holds");
+        assert_eq!(heard.step(120, &s, &[]).command, still, "still holds");
+        assert!(heading_for_rally(heard.step(121, &s, &[]).command));
     }
 
     #[test]

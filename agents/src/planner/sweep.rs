@@ -225,7 +225,9 @@ impl Planner for Sweep {
             let Some(view) = view else { continue };
             self.progress(i, &view.position());
             let path = &self.paths[i];
-            let from = self.next[i];
+            // A UUV past its path's end is still sent the last point, where it
+            // holds: it hears its USV, so it does not take itself for lost.
+            let from = self.next[i].min(path.len().saturating_sub(1));
             plan.waypoints[i] = path[from..(from + MAX_WAYPOINTS).min(path.len())]
                 .iter()
                 .map(|p| [p.x as f32, p.y as f32, p.z as f32])
@@ -238,6 +240,7 @@ impl Planner for Sweep {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::planner::UuvView;
 
     /// The paper's scenario with the sweeps over the target region's extent.
     fn target_region() -> Scenario {
@@ -291,5 +294,41 @@ mod tests {
         let on_wall = |v: f64| v == 0.0 || v == 200.0;
         assert!(p.iter().any(|w| on_wall(w.x) || on_wall(w.y)), "{p:?}");
         assert!(p.iter().any(|w| w.z < -20.0));
+    }
+
+    /// A UUV at its path's end is sent the last point again and again (so it
+    /// keeps hearing its USV); before, it was sent nothing.
+    #[test]
+    fn a_uuv_past_its_path_end_is_still_sent_the_last_point() {
+        fn two_points(_: &Scenario, _: usize, _: usize, _: f64) -> Vec<Vec3> {
+            vec![Vec3::new(10.0, 0.0, -20.0), Vec3::new(20.0, 0.0, -20.0)]
+        }
+        let sc = Scenario::default();
+        let mut sweep = Sweep::new(&sc, 0, two_points, 20.0);
+        let at = |x: f32| UuvView {
+            report: hhma_links::msg::UuvReport {
+                tick: 0,
+                pose: [x, 0.0, -20.0, 0.0, 0.0],
+                vel: [0.0; 5],
+                kappa: [0.0; 4],
+            },
+            age: 0,
+        };
+        let plan_at = |sweep: &mut Sweep, x| {
+            let uuvs = [Some(at(x)), None, None];
+            let input = PlanInput {
+                tick: 0,
+                uuvs: &uuvs,
+                oracle_target: None,
+                estimate: [0.0; 4],
+            };
+            sweep.plan(&input).waypoints
+        };
+        assert_eq!(plan_at(&mut sweep, 0.0)[0].len(), 2);
+        for _ in 0..3 {
+            let w = plan_at(&mut sweep, 20.0);
+            assert_eq!(w[0], vec![[20.0, 0.0, -20.0]]);
+            assert!(w[1].is_empty(), "a UUV never heard from gets nothing");
+        }
     }
 }
