@@ -74,25 +74,30 @@ struct Heard {
     times: Vec<u64>,
 }
 
-/// Connects to `addr` as soon as it accepts (within 60 s), subscribes to
-/// each of `topics` when it is advertised, and reads until the server closes
-/// the connection.
+/// Connects to `addr` as soon as it accepts a WebSocket handshake (within
+/// 60 s; a connection taken before the server is ready may be reset),
+/// subscribes to each of `topics` when it is advertised, and reads until the
+/// server closes the connection.
 fn listen(addr: &str, topics: &[&str]) -> Heard {
     let deadline = Instant::now() + Duration::from_secs(60);
-    let stream = loop {
-        match TcpStream::connect(addr) {
-            Ok(s) => break s,
+    let (mut ws, resp) = loop {
+        let attempt = TcpStream::connect(addr)
+            .map_err(|e| e.to_string())
+            .and_then(|stream| {
+                stream
+                    .set_read_timeout(Some(Duration::from_secs(60)))
+                    .unwrap();
+                let mut req = format!("ws://{addr}").into_client_request().unwrap();
+                req.headers_mut()
+                    .insert("sec-websocket-protocol", SUBPROTOCOL.parse().unwrap());
+                tungstenite::client(req, stream).map_err(|e| e.to_string())
+            });
+        match attempt {
+            Ok(ws) => break ws,
             Err(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(20)),
             Err(e) => panic!("no live view on {addr}: {e}"),
         }
     };
-    stream
-        .set_read_timeout(Some(Duration::from_secs(60)))
-        .unwrap();
-    let mut req = format!("ws://{addr}").into_client_request().unwrap();
-    req.headers_mut()
-        .insert("sec-websocket-protocol", SUBPROTOCOL.parse().unwrap());
-    let (mut ws, resp) = tungstenite::client(req, stream).expect("the handshake");
     assert_eq!(resp.headers()["sec-websocket-protocol"], SUBPROTOCOL);
     let mut heard = Heard::default();
     let mut subs: BTreeMap<u32, String> = BTreeMap::new();
