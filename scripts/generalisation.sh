@@ -5,8 +5,11 @@
 # beyond the paper's one (two formations, other sonar ranges, a drifting
 # target, degraded links), N episodes per cell, kinematic motion.
 #
-#   bash scripts/generalisation.sh [HHMA_BINARY] [N] [N_SWEEP] [OUT_DIR]
+#   bash scripts/generalisation.sh [HHMA_BINARY] [N] [N_SWEEP] [OUT_DIR] [OURS_FLAGS]
 #
+# OURS_FLAGS (one string, e.g. "--set mission.home_on_contact=true") is added
+# to every cell for rl and homing only: the oracle and the sweep stay the
+# reference they are in the default table.
 # rl, homing and oracle run N episodes per cell (default 1000) with a 1000 s
 # limit; the sweep, whose episodes are 20-100x longer, N_SWEEP (default 200)
 # with the scenario's limit. Prints a Markdown table (and writes
@@ -20,6 +23,7 @@ hhma="${1:-${CARGO_TARGET_DIR:-$HOME/.cache/hhma-target}/debug/hhma}"
 episodes="${2:-1000}"
 sweep_episodes="${3:-200}"
 out="${4:-out/generalisation}"
+read -r -a ours <<< "${5:-}"
 [ -x "$hhma" ] || { echo "error: no hhma binary at '$hhma' (build it, or pass its path)" >&2; exit 1; }
 mkdir -p "$out"
 # name|flags
@@ -39,13 +43,15 @@ for cell in "${cells[@]}"; do
     read -r -a flags <<< "${cell#*|}"
     dir="$out/$(echo "$name" | tr -c 'a-z0-9.\n' '-')"
     echo "generalisation: $name ($episodes episodes of rl, homing, oracle; $sweep_episodes of the sweep)" >&2
-    "$hhma" eval "${flags[@]}" --planner rl,homing,oracle --episodes "$episodes" --max-time 1000 \
+    "$hhma" eval "${flags[@]}" "${ours[@]}" --planner rl,homing --episodes "$episodes" --max-time 1000 \
         --motion kinematic --json --out "$dir" | tail -n 1 > "$dir.json"
+    "$hhma" eval "${flags[@]}" --planner oracle --episodes "$episodes" --max-time 1000 \
+        --motion kinematic --json --out "$dir-oracle" | tail -n 1 > "$dir-oracle.json"
     "$hhma" eval "${flags[@]}" --planner dense-extended-square --episodes "$sweep_episodes" \
         --motion kinematic --json --out "$dir-sweep" | tail -n 1 > "$dir-sweep.json"
 done
-python3 - "$out" "${cells[@]}" <<'EOF'
-import json, sys
+OURS="${5:-}" python3 - "$out" "${cells[@]}" <<'EOF'
+import json, os, sys
 out, cells = sys.argv[1], sys.argv[2:]
 rows, doc = [], []
 def slug(name):
@@ -53,7 +59,7 @@ def slug(name):
 for cell in cells:
     name, flags = cell.split("|", 1)
     stats = {p["planner"]: p
-             for part in ("", "-sweep")
+             for part in ("", "-oracle", "-sweep")
              for p in json.load(open(f"{out}/{slug(name)}{part}.json"))["planners"]}
     best = stats["dense-extended-square"]
     rl, oracle = stats["rl"], stats["oracle"]
@@ -63,7 +69,8 @@ for cell in cells:
     fig = lambda s: f'{100 * s["success_rate"]:.1f} % / {s["mean_success_time_s"]:.1f} s'
     rows.append(f'| {name} | {fig(rl)} | {fig(stats["homing"])} | {fig(oracle)} | '
                 f'{fig(best)} | {ratio:.2f} | {"yes" if met else "no"} |')
-    doc.append({"cell": name, "flags": flags, "planners": list(stats.values()),
+    doc.append({"cell": name, "flags": flags, "rl_homing_flags": os.environ["OURS"],
+                "planners": list(stats.values()),
                 "rl_time_over_oracle": ratio, "target_met": met})
 table = "\n".join([
     "| cell | rl | homing | oracle | dense extended square | rl time / oracle | target met |",

@@ -13,6 +13,12 @@
 //! after `silence_timeout`; its USV goes to the surface over it too. A formation
 //! can start with every UUV out of its USV's reach, and without a rally it never
 //! moved at all.
+//!
+//! With `mission.home_on_contact` a UUV that has the target on its own sonar
+//! steers for it, past the reading along its bearing, for as long as it sees
+//! it, whatever its USV sent (a reading beyond the sonar's range is taken
+//! for noise): the MTPs are planned from reports a link delay
+//! old and from fixes of a target that may have moved since. Off by default.
 
 use crate::control::{ideal_step, GeometricController, MovingController};
 use crate::outbox::{to_f32, Outbox, Outgoing};
@@ -31,6 +37,13 @@ pub const SILENCE_TIMEOUT_S: f64 = 60.0;
 /// cycle) one lost command already means 80 s of silence, and rallying then
 /// (at 60 s) cost a sixth of the finds; at 120 s it costs none.
 pub const RALLY_AFTER_S: f64 = 2.0 * SILENCE_TIMEOUT_S;
+
+/// A UUV homing on its own contact aims this many times the reading's range
+/// out along its bearing: the reading's range is noisy (Eq. 4 scales its noise
+/// with the range), so aiming at the reading itself would brake short of or
+/// beyond the target; aiming past it crosses the target at speed, with the
+/// sonar on it, as the pursuit does.
+const CONTACT_REACH: f64 = 3.0;
 /// Where a formation's vehicles meet when they have never heard each other:
 /// the centre of its prior (x, y, z; the USV takes x, y). Both know it before
 /// the mission starts, and it is where the search begins.
@@ -51,6 +64,9 @@ pub struct UuvSettings {
     pub silence_timeout: f64,
     /// Make for the rally point after this long without one (s).
     pub rally_after: f64,
+    /// With `mission.home_on_contact`, the farthest reading the UUV steers
+    /// for: the sonar's range (a longer reading is mostly Eq. 4's range noise).
+    pub home_within: Option<f64>,
 }
 
 impl UuvSettings {
@@ -62,6 +78,7 @@ impl UuvSettings {
             reach_tolerance: 1.0,
             silence_timeout: SILENCE_TIMEOUT_S,
             rally_after: RALLY_AFTER_S,
+            home_within: sc.mission.home_on_contact.then_some(sc.sonar.range),
         }
     }
 }
@@ -179,7 +196,15 @@ impl UuvComputer {
             .iter()
             .map(|w| Vec3::new(w[0] as f64, w[1] as f64, w[2] as f64))
             .collect();
-        let command = if lost {
+        let contact = Vec3::new(s.kappa[1], s.kappa[2], s.kappa[3]);
+        let homing = s.kappa[0] > 0.5
+            && self
+                .set
+                .home_within
+                .is_some_and(|r| (contact - pos).norm() <= r);
+        let command = if homing {
+            self.towards(s, pos + (contact - pos) * CONTACT_REACH)
+        } else if lost {
             self.towards(s, self.rally)
         } else if silent || path.is_empty() {
             match self.set.motion {
@@ -358,6 +383,44 @@ mod tests {
         assert_eq!(heard.step(61, &s, &[]).command, still, "holds");
         assert_eq!(heard.step(120, &s, &[]).command, still, "still holds");
         assert!(heading_for_rally(heard.step(121, &s, &[]).command));
+    }
+
+    /// With `home_on_contact` a contact within the sonar's range overrides the
+    /// MTP, and only while it lasts; without it the UUV follows its MTP.
+    #[test]
+    fn a_uuv_homes_on_its_own_contact_when_told_to() {
+        let mut sc = Scenario::default();
+        sc.mission.motion = Motion::Ideal;
+        let here = Vec3::new(50.0, 50.0, -50.0);
+        let mut seeing = sensors_at(here);
+        seeing.kappa = [1.0, 50.0, 70.0, -50.0];
+        let north = |cmd: Command| matches!(cmd, Command::UuvVelocity { vel, .. } if vel[1] > 1.9);
+        let east = |cmd: Command| matches!(cmd, Command::UuvVelocity { vel, .. } if vel[0] > 1.9);
+        let mtp = MtpCommand {
+            seq: 0,
+            waypoints: vec![[150.0, 50.0, -50.0]],
+        };
+        let id = VehicleId::Uuv { f: 0, i: 1 };
+        let mut plain = UuvComputer::new(id, &sc, None);
+        let out = plain.step(0, &seeing, &[(USV, LinkMsg::Mtp(mtp.clone()))]);
+        assert!(east(out.command), "off: the MTP, {:?}", out.command);
+        sc.mission.home_on_contact = true;
+        let mut homing = UuvComputer::new(id, &sc, None);
+        let out = homing.step(0, &seeing, &[(USV, LinkMsg::Mtp(mtp))]);
+        assert!(north(out.command), "on: the contact, {:?}", out.command);
+        let out = homing.step(1, &sensors_at(here), &[]);
+        assert!(
+            east(out.command),
+            "contact lost: the MTP again, {:?}",
+            out.command
+        );
+        seeing.kappa = [1.0, 50.0, 120.0, -50.0];
+        let out = homing.step(2, &seeing, &[]);
+        assert!(
+            east(out.command),
+            "a 70 m reading of a 60 m sonar: noise, {:?}",
+            out.command
+        );
     }
 
     #[test]

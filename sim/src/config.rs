@@ -38,6 +38,11 @@ pub struct MissionConfig {
     pub motion: Motion,
     /// Point-mass speed in ideal mode (m/s). Paper: 2.
     pub ideal_speed: f64,
+    /// Whether a UUV that has the target on its own sonar steers for it
+    /// instead of its USV's MTP (not in the paper; off by default). The USV
+    /// plans from reports a link delay old, fused from noisy fixes; the UUV's
+    /// own reading is this tick's, and its bearing is exact on the sonar's axis.
+    pub home_on_contact: bool,
 }
 
 impl Default for MissionConfig {
@@ -48,6 +53,7 @@ impl Default for MissionConfig {
             success_distance: 10.0,
             motion: Motion::Kinematic,
             ideal_speed: 2.0,
+            home_on_contact: false,
         }
     }
 }
