@@ -127,6 +127,19 @@ fn lockstep_over_zenoh_equals_in_process_with_a_drifting_target() {
     );
 }
 
+/// UUVs homing on their own contact: the `hhma-uuv` processes read the key
+/// from the scenario the sim hands them, so they steer as in process.
+#[test]
+fn lockstep_over_zenoh_equals_in_process_with_uuvs_homing_on_contact() {
+    compare_with(
+        "rl",
+        600,
+        4,
+        "200",
+        &["--set", "mission.home_on_contact=true"],
+    );
+}
+
 /// The shared acoustic medium with everything on (half-duplex, ALOHA,
 /// collisions with capture, Rician fading, a weak source so fading loses
 /// frames): the same fates, counters and digest over Zenoh as in process.
