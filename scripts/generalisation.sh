@@ -23,7 +23,8 @@ hhma="${1:-${CARGO_TARGET_DIR:-$HOME/.cache/hhma-target}/debug/hhma}"
 episodes="${2:-1000}"
 sweep_episodes="${3:-200}"
 out="${4:-out/generalisation}"
-read -r -a ours <<< "${5:-}"
+ours_text="${5:-}"
+read -r -a ours <<< "$ours_text"
 [ -x "$hhma" ] || { echo "error: no hhma binary at '$hhma' (build it, or pass its path)" >&2; exit 1; }
 mkdir -p "$out"
 # name|flags
@@ -50,7 +51,7 @@ for cell in "${cells[@]}"; do
     "$hhma" eval "${flags[@]}" --planner dense-extended-square --episodes "$sweep_episodes" \
         --motion kinematic --json --out "$dir-sweep" | tail -n 1 > "$dir-sweep.json"
 done
-OURS="${5:-}" python3 - "$out" "${cells[@]}" <<'EOF'
+OURS="$ours_text" python3 - "$out" "${cells[@]}" <<'EOF'
 import json, os, sys
 out, cells = sys.argv[1], sys.argv[2:]
 rows, doc = [], []

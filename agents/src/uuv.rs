@@ -196,14 +196,11 @@ impl UuvComputer {
             .iter()
             .map(|w| Vec3::new(w[0] as f64, w[1] as f64, w[2] as f64))
             .collect();
-        let contact = Vec3::new(s.kappa[1], s.kappa[2], s.kappa[3]);
-        let homing = s.kappa[0] > 0.5
-            && self
-                .set
-                .home_within
-                .is_some_and(|r| (contact - pos).norm() <= r);
+        let to_contact = Vec3::new(s.kappa[1], s.kappa[2], s.kappa[3]) - pos;
+        let homing =
+            s.kappa[0] > 0.5 && self.set.home_within.is_some_and(|r| to_contact.norm() <= r);
         let command = if homing {
-            self.towards(s, pos + (contact - pos) * CONTACT_REACH)
+            self.towards(s, pos + to_contact * CONTACT_REACH)
         } else if lost {
             self.towards(s, self.rally)
         } else if silent || path.is_empty() {
