@@ -11,6 +11,7 @@
 
 use crate::geom::{j1, Vec3};
 use crate::uuv::UuvState;
+use nalgebra::Matrix3;
 use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
@@ -45,15 +46,144 @@ impl Default for SonarConfig {
 
 /// Body-frame spherical coordinates [A, E, R] of `target` seen by the sonar of `uuv`.
 pub fn polar(cfg: &SonarConfig, uuv: &UuvState, target: &Vec3) -> [f64; 3] {
-    let rot = j1(uuv.pose[3], uuv.pose[4]);
-    let b = rot.transpose() * (target - uuv.position()) - Vec3::new(cfg.offset, 0.0, 0.0);
-    let horizontal = b.x.hypot(b.y);
-    [b.y.atan2(b.x), b.z.atan2(horizontal), b.norm()]
+    Viewpoint::new(cfg, uuv).polar(target)
+}
+
+/// One sonar pose, its rotation computed once: a filter that tests thousands
+/// of hypotheses against one report sees them exactly as [`polar`] does.
+#[derive(Clone, Copy, Debug)]
+pub struct Viewpoint {
+    /// Earth → body rotation.
+    to_body: Matrix3<f64>,
+    position: Vec3,
+    offset: Vec3,
+}
+
+impl Viewpoint {
+    pub fn new(cfg: &SonarConfig, uuv: &UuvState) -> Self {
+        Viewpoint {
+            to_body: j1(uuv.pose[3], uuv.pose[4]).transpose(),
+            position: uuv.position(),
+            offset: Vec3::new(cfg.offset, 0.0, 0.0),
+        }
+    }
+
+    /// The vehicle's position (not the sonar origin, which is `offset` ahead).
+    pub fn position(&self) -> Vec3 {
+        self.position
+    }
+
+    /// [A, E, R] of `target` (see [`polar`]).
+    pub fn polar(&self, target: &Vec3) -> [f64; 3] {
+        let b = self.to_body * (target - self.position) - self.offset;
+        let horizontal = b.x.hypot(b.y);
+        [b.y.atan2(b.x), b.z.atan2(horizontal), b.norm()]
+    }
+
+    /// The earth-frame point of [A, E, R]: Eq. 5's conversion done exactly,
+    /// the inverse of [`Viewpoint::polar`].
+    pub fn point(&self, aer: &[f64; 3]) -> Vec3 {
+        let [a, e, r] = *aer;
+        let body = Vec3::new(r * e.cos() * a.cos(), r * e.cos() * a.sin(), r * e.sin());
+        self.to_body.transpose() * (body + self.offset) + self.position
+    }
+}
+
+/// Standard normal deviations beyond which a reading is taken as impossible:
+/// the chance of one is below 10⁻¹⁴.
+const TAILS: f64 = 8.0;
+
+/// A detection's reading as the noisy [A′, E′, R′] of Eq. 4: every triple
+/// that the conversion of the reading to a point (Eq. 5, as [`sense`] does
+/// it) maps to the reported point. The multiplicative noise can make R′
+/// negative or push A′ and E′ past ±π/2, and each such triple lands on the
+/// same point as one inside the usual ranges, so the point alone does not
+/// say which one the sonar drew: the likelihood sums over them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Reading {
+    preimages: Vec<[f64; 3]>,
+}
+
+impl Reading {
+    /// The reading of a detection at earth-frame `point` by a sonar at `view`.
+    pub fn new(cfg: &SonarConfig, view: &Viewpoint, point: &Vec3) -> Self {
+        use std::f64::consts::{PI, TAU};
+        let [a, e, r] = view.polar(point);
+        // The largest |A′|, |E′|, |R′| a target inside the sector can give.
+        let reach = 1.0 + TAILS * cfg.noise_scale;
+        let bound = [
+            cfg.half_azimuth * reach,
+            cfg.half_elevation * reach,
+            cfg.range * reach,
+        ];
+        let families = [
+            (a, e, r),
+            (a + PI, PI - e, r),
+            (a + PI, -e, -r),
+            (a, PI + e, -r),
+        ];
+        let mut preimages = Vec::new();
+        for (fa, fe, fr) in families {
+            for k in [-1.0, 0.0, 1.0] {
+                for j in [-1.0, 0.0, 1.0] {
+                    let p = [fa + k * TAU, fe + j * TAU, fr];
+                    if (0..3).all(|c| p[c].abs() <= bound[c]) {
+                        preimages.push(p);
+                    }
+                }
+            }
+        }
+        Reading { preimages }
+    }
+
+    /// The density of this reading over [A′, E′, R′] when the target is at
+    /// `aer` (inside the sector), each standard deviation at least `floor`
+    /// (a filter's cells blur a hypothesis by their size). The conversion's
+    /// Jacobian R′² cos E′ is the same for every hypothesis and left out, so
+    /// this is the likelihood up to a factor that depends on the reading only.
+    pub fn density(&self, cfg: &SonarConfig, aer: &[f64; 3], floor: &[f64; 3]) -> f64 {
+        let m = noise_level(cfg, aer) * cfg.noise_scale;
+        let sd: [f64; 3] = std::array::from_fn(|k| (aer[k].abs() * m).max(floor[k]));
+        let norm = (std::f64::consts::TAU.powf(1.5) * sd[0] * sd[1] * sd[2]).recip();
+        self.preimages
+            .iter()
+            .map(|p| {
+                let z: [f64; 3] = std::array::from_fn(|k| (p[k] - aer[k]) / sd[k]);
+                if z.iter().any(|z| z.abs() > TAILS) {
+                    0.0
+                } else {
+                    norm * (-0.5 * (z[0] * z[0] + z[1] * z[1] + z[2] * z[2])).exp()
+                }
+            })
+            .sum()
+    }
 }
 
 /// Whether [A, E, R] lies inside the sonar sector.
 pub fn in_sector(cfg: &SonarConfig, aer: &[f64; 3]) -> bool {
     aer[0].abs() <= cfg.half_azimuth && aer[1].abs() <= cfg.half_elevation && aer[2] <= cfg.range
+}
+
+/// Whether [A, E, R] lies inside the sonar sector grown by `margin` metres
+/// (shrunk when negative): whether the ball of radius |margin| about the
+/// point lies wholly inside the sector (shrunk), or touches it (grown). A
+/// filter over cells of finite size clears a cell ("the target is not here")
+/// only when its circumscribed ball is inside, and keeps one as possible
+/// after a detection when its ball touches the sector.
+pub fn in_sector_by(cfg: &SonarConfig, aer: &[f64; 3], margin: f64) -> bool {
+    let [a, e, r] = *aer;
+    // The angle a ball of radius |margin| at distance d subtends: a point
+    // passes the shrunk test only if the whole ball about it is inside.
+    let widen = |d: f64| {
+        if d > margin.abs() {
+            (margin / d).asin()
+        } else {
+            f64::INFINITY.copysign(margin)
+        }
+    };
+    r <= cfg.range + margin
+        && a.abs() <= cfg.half_azimuth + widen(r * e.cos())
+        && e.abs() <= cfg.half_elevation + widen(r)
 }
 
 /// The Eq. 4b noise multiplier max(|A|/θ_H, |E|/θ_V, R/R_max).
@@ -75,17 +205,12 @@ pub fn perturb<R: Rng>(cfg: &SonarConfig, aer: &[f64; 3], rng: &mut R) -> [f64; 
 /// One sonar reading κ = [β, x, y, z] (earth frame). Noise is drawn from `rng`
 /// only when the target is detected.
 pub fn sense<R: Rng>(cfg: &SonarConfig, uuv: &UuvState, target: &Vec3, rng: &mut R) -> [f64; 4] {
-    let aer = polar(cfg, uuv, target);
+    let view = Viewpoint::new(cfg, uuv);
+    let aer = view.polar(target);
     if !in_sector(cfg, &aer) {
         return [0.0; 4];
     }
-    let [a, e, r] = perturb(cfg, &aer, rng);
-    let body = Vec3::new(
-        r * e.cos() * a.cos() + cfg.offset,
-        r * e.cos() * a.sin(),
-        r * e.sin(),
-    );
-    let p = j1(uuv.pose[3], uuv.pose[4]) * body + uuv.position();
+    let p = view.point(&perturb(cfg, &aer, rng));
     [1.0, p.x, p.y, p.z]
 }
 
@@ -155,6 +280,123 @@ mod tests {
         assert_eq!(
             sense(&cfg, &uuv, &Vec3::new(59.5, 0.0, -100.0), &mut rng)[0],
             1.0
+        );
+    }
+
+    proptest! {
+        #[test]
+        fn a_sector_grown_by_nothing_is_the_sector(
+            a in -3.1f64..3.1, e in -1.5f64..1.5, r in 0.0f64..90.0
+        ) {
+            let cfg = SonarConfig::default();
+            prop_assert_eq!(in_sector_by(&cfg, &[a, e, r], 0.0), in_sector(&cfg, &[a, e, r]));
+            if in_sector_by(&cfg, &[a, e, r], -2.0) {
+                prop_assert!(in_sector(&cfg, &[a, e, r]));
+            }
+            if in_sector(&cfg, &[a, e, r]) {
+                prop_assert!(in_sector_by(&cfg, &[a, e, r], 2.0));
+            }
+        }
+    }
+
+    /// The reading likelihood is the distribution the sim draws from: readings
+    /// [`sense`] draws at a fixed geometry, converted back to [A, E, R] as a
+    /// receiver does, fall into bins as often as the likelihood integrated over
+    /// each bin says (a χ² test), and the likelihood integrates to one. The
+    /// geometry is noisy enough (level 0.75) that one reading in ten comes from
+    /// a negative R′ or an angle past ±π/2, so every family of preimages counts.
+    #[test]
+    fn readings_follow_the_likelihood() {
+        use std::f64::consts::{FRAC_PI_2, PI};
+        let cfg = SonarConfig::default();
+        let uuv = UuvState {
+            pose: [10.0, 20.0, -50.0, 0.2, 0.7],
+            vel: [0.0; 5],
+        };
+        let view = Viewpoint::new(&cfg, &uuv);
+        let truth = [0.4, -0.3, 45.0];
+        assert!((noise_level(&cfg, &truth) - 0.75).abs() < 1e-12);
+        let target = view.point(&truth);
+        let edges = [
+            vec![-PI, 0.0, 0.25, 0.4, 0.55, 0.8, PI],
+            vec![-FRAC_PI_2, -0.6, -0.4, -0.3, -0.2, 0.0, FRAC_PI_2],
+            vec![0.0, 10.0, 30.0, 45.0, 60.0, 80.0, 250.0],
+        ];
+        let bin = |y: &[f64; 3]| -> [usize; 3] {
+            std::array::from_fn(|k| {
+                edges[k]
+                    .windows(2)
+                    .position(|w| y[k] < w[1])
+                    .unwrap_or(edges[k].len() - 2)
+            })
+        };
+        let n = [6, 6, 6];
+        let index = |b: [usize; 3]| (b[0] * n[1] + b[1]) * n[2] + b[2];
+        let draws = 20_000;
+        let mut observed = vec![0.0; 216];
+        let mut rng = stream(7, "likelihood-test", 0);
+        let mut folded = 0;
+        for _ in 0..draws {
+            let k = sense(&cfg, &uuv, &target, &mut rng);
+            assert_eq!(k[0], 1.0);
+            let y = view.polar(&Vec3::new(k[1], k[2], k[3]));
+            folded += usize::from(
+                Reading::new(&cfg, &view, &Vec3::new(k[1], k[2], k[3]))
+                    .preimages
+                    .len()
+                    > 1,
+            );
+            observed[index(bin(&y))] += 1.0;
+        }
+        assert!(
+            folded > draws / 20,
+            "only {folded} readings had more than one preimage"
+        );
+        // Midpoint quadrature over each bin, at a fraction of each standard
+        // deviation: (node, weight, bin index along the axis) per axis.
+        let step = [0.05, 0.04, 5.0];
+        let nodes: [Vec<(f64, f64, usize)>; 3] = std::array::from_fn(|k| {
+            edges[k]
+                .windows(2)
+                .enumerate()
+                .flat_map(|(b, w)| {
+                    let count = ((w[1] - w[0]) / step[k]).ceil() as usize;
+                    let h = (w[1] - w[0]) / count as f64;
+                    (0..count).map(move |i| (w[0] + (i as f64 + 0.5) * h, h, b))
+                })
+                .collect()
+        });
+        let mut expected = vec![0.0; 216];
+        let mut total = 0.0;
+        for &(a, ha, ba) in &nodes[0] {
+            for &(e, he, be) in &nodes[1] {
+                for &(r, hr, br) in &nodes[2] {
+                    let reading = Reading::new(&cfg, &view, &view.point(&[a, e, r]));
+                    let p = reading.density(&cfg, &truth, &[0.0; 3]) * ha * he * hr;
+                    total += p;
+                    expected[index([ba, be, br])] += p;
+                }
+            }
+        }
+        assert!(
+            (total - 1.0).abs() < 0.01,
+            "the likelihood integrates to {total}"
+        );
+        let (mut chi2, mut dof) = (0.0, 0);
+        for (o, e) in observed.iter().zip(&expected) {
+            let e = e * draws as f64;
+            if e >= 5.0 {
+                chi2 += (o - e) * (o - e) / e;
+                dof += 1;
+            }
+        }
+        let dof = (dof - 1) as f64;
+        // Four standard deviations of χ² above its mean: failing by chance
+        // has a probability below 10⁻⁴ (and this draw is fixed by its seed).
+        assert!(dof >= 20.0, "{dof} bins");
+        assert!(
+            chi2 < dof + 4.0 * (2.0 * dof).sqrt(),
+            "χ² {chi2:.1} on {dof} degrees of freedom"
         );
     }
 
