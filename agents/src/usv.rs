@@ -97,10 +97,12 @@ impl UsvComputer {
     /// One tick. `inbox` holds (sender, message) pairs delivered this tick.
     pub fn step(&mut self, tick: u64, s: &UsvSensors, inbox: &[(VehicleId, LinkMsg)]) -> Outbox {
         let mut detections = Vec::new();
+        let mut reports = Vec::new();
         for (from, msg) in inbox {
             match msg {
                 LinkMsg::Report(r) => {
                     if let Some(i) = self.uuv_index(*from) {
+                        reports.push((i, *r));
                         if self.views[i].is_none_or(|v| v.report.tick <= r.tick) {
                             self.views[i] = Some(UuvView { report: *r, age: 0 });
                         }
@@ -122,6 +124,7 @@ impl UsvComputer {
         let input = PlanInput {
             tick,
             uuvs: &self.views,
+            reports: &reports,
             oracle_target: s.oracle_target.map(Vec3::from),
             estimate: self.estimate,
         };

@@ -57,12 +57,14 @@ fn shifting_a_formation_leaves_the_search_policies_actions_unchanged() {
     let plan = at_home.plan(&PlanInput {
         tick: 7,
         uuvs: &uuvs,
+        reports: &[],
         oracle_target: None,
         estimate,
     });
     let plan_moved = moved.plan(&PlanInput {
         tick: 7,
         uuvs: &uuvs_moved,
+        reports: &[],
         oracle_target: None,
         estimate: [
             estimate[0] + 200.0,

@@ -22,9 +22,9 @@ pub enum Protocol {
     /// Every planner with the scenario's motion and time limit.
     #[default]
     Scenario,
-    /// The paper's Sec. V: `rl`, `homing` and `oracle` through the UUV
-    /// kinematics with a 640 s limit (its training horizon), the four sweeps as
-    /// ideal point masses with the scenario's limit.
+    /// The paper's Sec. V: `rl`, `homing`, `bayes` and `oracle` through the
+    /// UUV kinematics with a 640 s limit (its training horizon), the four
+    /// sweeps as ideal point masses with the scenario's limit.
     Paper,
 }
 
@@ -33,7 +33,7 @@ impl Protocol {
     pub fn scenario(self, planner: PlannerKind, sc: &Scenario) -> Scenario {
         let mut sc = sc.clone();
         if self == Protocol::Paper {
-            if planner.drives_with_moving_policy() || planner.needs_oracle() {
+            if !planner.is_sweep() {
                 sc.mission.motion = Motion::Kinematic;
                 sc.mission.max_time = PAPER_HORIZON_S;
             } else {
@@ -48,7 +48,7 @@ impl Protocol {
         match self {
             Protocol::Scenario => format!("`{}`", motion_name(sc)),
             Protocol::Paper => format!(
-                "per the paper's protocol (`rl`, `homing`, `oracle` kinematic with a {PAPER_HORIZON_S} s limit; the sweeps ideal, {} s)",
+                "per the paper's protocol (`rl`, `homing`, `bayes`, `oracle` kinematic with a {PAPER_HORIZON_S} s limit; the sweeps ideal, {} s)",
                 sc.mission.max_time
             ),
         }
@@ -60,7 +60,7 @@ pub struct Args {
     #[command(flatten)]
     setup: EpisodeArgs,
     /// `paper`: each planner in the motion and time limit the paper ran it
-    /// with (overrides `--motion` and, for `rl`, `homing` and `oracle`, `--max-time`).
+    /// with (overrides `--motion` and, for all but the sweeps, `--max-time`).
     #[arg(long, value_enum, default_value = "scenario")]
     protocol: Protocol,
     /// `all` or a comma-separated list of planners.

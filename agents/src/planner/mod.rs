@@ -3,8 +3,10 @@
 //! Rule-based sweeps (the paper's Sec. V-C baselines), the `oracle` that knows the
 //! target (the lower bound every method is compared to), the `homing` rules
 //! (ours: the rl pipeline with hand-written actors, the trainer's teacher) and —
-//! with the ONNX policies — the `rl` planner (π^E then π^P).
+//! with the ONNX policies — the `rl` planner (π^E then π^P), and the `bayes`
+//! planner (ours: a belief over the target from the sonar's own model).
 
+mod bayes;
 mod drift;
 mod homing;
 mod oracle;
@@ -12,6 +14,7 @@ mod orbit;
 mod rl;
 mod sweep;
 
+pub use bayes::{fold, BayesPlanner, Belief, P_MISS};
 pub use drift::DriftTracker;
 pub use homing::{HomingEstimator, HomingPlanner, HomingRules};
 pub use oracle::Oracle;
@@ -48,6 +51,10 @@ impl UuvView {
 pub struct PlanInput<'a> {
     pub tick: u64,
     pub uuvs: &'a [Option<UuvView>; UUVS_PER_FORMATION],
+    /// Every report delivered this tick, by UUV index (0-based), in the order
+    /// they arrived: late ones and duplicates included, so a planner that
+    /// learns from every report deduplicates by UUV and tick itself.
+    pub reports: &'a [(usize, UuvReport)],
     /// The true target: only set for the oracle.
     pub oracle_target: Option<Vec3>,
     /// The USV's current target estimate [x, y, z, r] (the `rl` planner's
@@ -85,13 +92,17 @@ pub enum PlannerKind {
     /// The same pipeline with the hand-written [`HomingEstimator`] and
     /// [`HomingPlanner`] (ours, not in the paper).
     Homing,
+    /// [`BayesPlanner`]: a belief over the target and MTPs where a detection
+    /// is likeliest (ours, not in the paper).
+    Bayes,
 }
 
 impl PlannerKind {
     /// Every planner, in the order of the paper's Table II (then the oracle).
-    pub const ALL: [PlannerKind; 7] = [
+    pub const ALL: [PlannerKind; 8] = [
         PlannerKind::Rl,
         PlannerKind::Homing,
+        PlannerKind::Bayes,
         PlannerKind::Parallel,
         PlannerKind::DenseParallel,
         PlannerKind::ExtendedSquare,
@@ -108,6 +119,7 @@ impl PlannerKind {
             PlannerKind::Oracle => "oracle",
             PlannerKind::Rl => "rl",
             PlannerKind::Homing => "homing",
+            PlannerKind::Bayes => "bayes",
         }
     }
 
@@ -122,7 +134,9 @@ impl PlannerKind {
         let xy = match self {
             PlannerKind::Parallel | PlannerKind::DenseParallel => b.parallel_start,
             PlannerKind::ExtendedSquare | PlannerKind::DenseExtendedSquare => b.square_start,
-            PlannerKind::Oracle | PlannerKind::Rl | PlannerKind::Homing => return Starts::Random,
+            PlannerKind::Oracle | PlannerKind::Rl | PlannerKind::Homing | PlannerKind::Bayes => {
+                return Starts::Random
+            }
         };
         let per_formation = sc
             .formations
@@ -137,6 +151,18 @@ impl PlannerKind {
             })
             .collect();
         Starts::Fixed(per_formation)
+    }
+
+    /// Whether the planner is one of the paper's four rule-based sweeps,
+    /// which its Sec. V ran as ideal point masses.
+    pub fn is_sweep(self) -> bool {
+        matches!(
+            self,
+            PlannerKind::Parallel
+                | PlannerKind::DenseParallel
+                | PlannerKind::ExtendedSquare
+                | PlannerKind::DenseExtendedSquare
+        )
     }
 
     /// Whether the planner runs the estimating and planning policy files.
@@ -185,6 +211,7 @@ impl PlannerKind {
                     f,
                 ))
             }
+            PlannerKind::Bayes => Box::new(BayesPlanner::new(sc, f)),
         })
     }
 }
@@ -197,7 +224,7 @@ impl fmt::Display for PlannerKind {
 
 /// A planner name that does not exist.
 #[derive(Debug, thiserror::Error)]
-#[error("unknown planner '{0}' (expected one of: all, rl, homing, parallel, dense-parallel, extended-square, dense-extended-square, oracle)")]
+#[error("unknown planner '{0}' (expected one of: all, rl, homing, bayes, parallel, dense-parallel, extended-square, dense-extended-square, oracle)")]
 pub struct UnknownPlanner(pub String);
 
 impl FromStr for PlannerKind {

@@ -276,6 +276,7 @@ mod tests {
         let plan = p.plan(&PlanInput {
             tick: 3,
             uuvs: &uuvs,
+            reports: &[],
             oracle_target: None,
             estimate: prev,
         });
@@ -297,6 +298,7 @@ mod tests {
         let plan = p.plan(&PlanInput {
             tick: 0,
             uuvs: &uuvs,
+            reports: &[],
             oracle_target: None,
             estimate: [300.0, 100.0, -100.0, 86.6],
         });
@@ -329,6 +331,7 @@ mod tests {
                 let input = PlanInput {
                     tick,
                     uuvs: &uuvs,
+                    reports: &[],
                     oracle_target: None,
                     estimate,
                 };

@@ -319,6 +319,7 @@ mod tests {
             let input = PlanInput {
                 tick: 0,
                 uuvs: &uuvs,
+                reports: &[],
                 oracle_target: None,
                 estimate: [0.0; 4],
             };
