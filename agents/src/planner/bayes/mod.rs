@@ -12,7 +12,7 @@
 //!   is sent past its window's centre, so it crosses the window at speed with
 //!   the forward-looking sonar clearing what it passes.
 //! - *Pursuit*, once 90 % of the weight lies within [`PURSUE_WITHIN`] sonar
-//!   ranges of the belief's mean: every UUV aims past the mean (led by the
+//!   ranges of the belief's mean (a detection's wedge): every UUV aims past the mean (led by the
 //!   belief's mean velocity for a drifting target) along its line to it, so
 //!   it crosses the target at speed with the target ahead of it, in its
 //!   sector, as the success rule needs.
@@ -44,8 +44,10 @@ const SWITCH_GAIN: f64 = 1.3;
 const MIN_LEG: f64 = 0.5;
 /// How far past a search window's centre a UUV is sent, in sonar ranges.
 const SEARCH_OVERSHOOT: f64 = 0.3;
-/// Pursue once the 90 % radius is below this many sonar ranges.
-const PURSUE_WITHIN: f64 = 0.25;
+/// Pursue once the 90 % radius is below this many sonar ranges: as soon as
+/// a detection has narrowed the belief to a wedge along its bearing (0.25,
+/// 0.4, 0.6 and 0.8 gave 53.1, 49.9, 50.0 and 49.8 s on 200 paper episodes).
+const PURSUE_WITHIN: f64 = 0.6;
 /// How far past the aim point a pursuing UUV is sent, in sonar ranges.
 const PURSUIT_OVERSHOOT: f64 = 0.5;
 /// A pursuit MTP is sent again only when its aim moved this far (m).
