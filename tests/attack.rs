@@ -4,8 +4,10 @@
 //! keys while a lockstep episode runs. Every run must end with no process dead,
 //! each attack counted under its cause, and the digest of the clean run. (The
 //! same attacks without Zenoh, tick by tick, are rehearsal/tests/protocol.rs.)
-//! Then: a second process claiming a vehicle id is refused, and a stalled
-//! subscriber holds lockstep no longer than Zenoh takes to cut it off.
+//! Then: a second process claiming a vehicle id is refused, a stalled
+//! subscriber holds lockstep no longer than Zenoh takes to cut it off, and a
+//! sim open beyond loopback without the ACL warns that anyone can claim a
+//! vehicle (what the open mode cannot stop).
 
 mod common;
 
@@ -340,6 +342,40 @@ fn a_stalled_subscriber_cannot_hold_lockstep() {
     drop(stalled);
     let clean = in_process_parallel_seed_7(&cfg, &d);
     assert_eq!(e["result"]["digest"], clean["digest"]);
+}
+
+/// What the sim prints on stderr until it is ready, listening on `listen`.
+fn stderr_until_ready(cfg: &str, listen: &str) -> String {
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_hhma-sim"))
+        .args(["--config", cfg, "--run", "open", "--listen", listen])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("the sim starts");
+    let lines = lines_of(child.stdout.take().unwrap());
+    let ready = lines
+        .recv_timeout(Duration::from_secs(60))
+        .expect("a ready line");
+    assert!(ready.contains("ready"), "{ready}");
+    child.kill().unwrap();
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    child.wait().unwrap();
+    err
+}
+
+#[test]
+fn a_sim_open_beyond_loopback_without_the_acl_warns_that_anyone_can_claim_a_vehicle() {
+    let d = scratch("open");
+    let cfg = unfindable(&d, 300.0);
+    let warning = "anyone who reaches this port can claim a vehicle or send operator overrides";
+    let open = free_endpoint().replace("127.0.0.1", "0.0.0.0");
+    let said = stderr_until_ready(&cfg, &open);
+    assert!(said.contains(warning), "{said}");
+    let quiet = stderr_until_ready(&cfg, &free_endpoint());
+    assert!(!quiet.contains(warning), "on loopback: {quiet}");
 }
 
 /// Resident set size of a process in kB (Linux `/proc`).

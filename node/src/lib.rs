@@ -9,8 +9,9 @@
 //!   under a `lockstep` or `realtime` clock;
 //! * [`agent`]: the `hhma-uuv`, `hhma-usv` and `hhma-uav` processes around an
 //!   [`AgentCore`];
-//! * [`session`], [`inbox`], [`acl`]: the shared plumbing (session
-//!   configuration, sample intake, access control).
+//! * [`session`], [`inbox`], [`acl`], [`exposure`]: the shared plumbing
+//!   (session configuration, sample intake, access control, the open-mode
+//!   warning).
 //!
 //! [`SimCore`]: hhma_rehearsal::sim::SimCore
 //! [`AgentCore`]: hhma_rehearsal::agent::AgentCore
@@ -23,6 +24,7 @@ pub mod acl;
 pub use hhma_rehearsal::{drops, tags};
 pub mod agent;
 pub mod checks;
+pub mod exposure;
 pub mod floor;
 pub mod hcc;
 pub mod inbox;

@@ -186,6 +186,9 @@ impl Shell {
         let mut cfg = session::config(&args.zenoh, mode, listen.as_deref())?;
         if !client {
             observers_drop(&mut cfg, run)?;
+            if let Some(warning) = crate::exposure::open_warning(&cfg) {
+                tracing::warn!("{warning}");
+            }
         }
         let session = session::open(cfg, "hhma-sim").await?;
         let (tx, inbox) = Inbox::new();
