@@ -18,7 +18,9 @@ use hhma_links::msg::{
 };
 use hhma_links::wire::{self, Body, Envelope};
 use hhma_links::{Key, Link, Run, VehicleId};
-use hhma_node::tags::{self, ActuatorsTag, EpisodeTag, RxTag, SensorsTag, TxTag};
+use hhma_node::tags::{
+    self, ActuatorsTag, EpisodeTag, Hello, RxTag, SensorsTag, TxTag, Verdict, Welcome,
+};
 use serde_json::Value;
 use std::collections::BTreeSet;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -50,8 +52,9 @@ fn env(tick: u64, sender: VehicleId, body: Body) -> Vec<u8> {
 }
 
 /// One round of every forged message, with the sim instance `sim` sniffed
-/// from a real sensors message: (key, payload, attachment).
-fn forgeries(run: &Run, sim: u64) -> Vec<(String, Vec<u8>, Option<Vec<u8>>)> {
+/// from a real sensors message and uuv1's process instance `uuv1` from its
+/// actuators: (key, payload, attachment).
+fn forgeries(run: &Run, sim: u64, uuv1: u64) -> Vec<(String, Vec<u8>, Option<Vec<u8>>)> {
     let report = LinkMsg::Report(UuvReport {
         tick: 1,
         pose: [0.0; 5],
@@ -77,7 +80,28 @@ fn forgeries(run: &Run, sim: u64) -> Vec<(String, Vec<u8>, Option<Vec<u8>>)> {
         seq: u32::MAX,
         waypoints: vec![[10.0, 10.0, -10.0]],
     });
+    // uuv1's own instance with another scenario: once made the sim tell the
+    // real uuv1 to exit.
+    let hello = Hello {
+        agent: uuv1,
+        scenario: "0123456789abcdef".into(),
+        planner: None,
+    };
+    let welcome = |sim, verdict| {
+        let w = Welcome {
+            agent: uuv1,
+            sim,
+            episode: 0,
+            tick: 0,
+            verdict,
+        };
+        (Key::Welcome(UUV1).to_keyexpr(run), tags::encode(&w), None)
+    };
     vec![
+        (Key::Hello(UUV1).to_keyexpr(run), tags::encode(&hello), None),
+        // Welcomes uuv1 never asked for: the sim's refusal, another sim's.
+        welcome(sim, Verdict::Mismatch("forged".into())),
+        welcome(sim ^ 1, Verdict::Accepted),
         // A frame to a vehicle the scenario does not have: once crashed the sim.
         (
             tx.clone(),
@@ -148,42 +172,51 @@ fn forgeries(run: &Run, sim: u64) -> Vec<(String, Vec<u8>, Option<Vec<u8>>)> {
 /// Rounds of [`forgeries`] the attacker first sends back to back (20 k messages).
 const FLOOD: u64 = 3_000;
 
+/// The attachment of the first sample on `key`, as the tag `what`; `None`
+/// once `stop` is set.
+async fn sniff<T: serde::de::DeserializeOwned>(
+    s: &zenoh::Session,
+    key: String,
+    what: &'static str,
+    stop: &AtomicBool,
+) -> Option<T> {
+    let sub = s.declare_subscriber(key).await.unwrap();
+    let sample = loop {
+        if stop.load(Ordering::Relaxed) {
+            return None;
+        }
+        let next = tokio::time::timeout(Duration::from_millis(100), sub.recv_async());
+        if let Ok(Ok(sample)) = next.await {
+            break sample;
+        }
+    };
+    // Undeclared at once: an undrained subscriber's queue fills and then
+    // blocks this session's receive thread, and with it `close`.
+    sub.undeclare().await.unwrap();
+    Some(tags::decode(sample.attachment().map(|a| a.to_bytes()).as_deref(), what).unwrap())
+}
+
 /// Publishes [`forgeries`] in a flood of [`FLOOD`] rounds, then every 10 ms
-/// until `stop`; how many messages it sent.
+/// until `stop`; how many rounds it sent.
 fn attack(ep: &str, run: &Run, stop: &AtomicBool) -> u64 {
     runtime().block_on(async {
         let s = zenoh::open(client(ep)).await.unwrap();
-        let sniff = s
-            .declare_subscriber(Key::Sensors(UUV1).to_keyexpr(run))
-            .await
-            .unwrap();
-        let sample = loop {
-            if stop.load(Ordering::Relaxed) {
-                return 0;
-            }
-            let next = tokio::time::timeout(Duration::from_millis(100), sniff.recv_async());
-            if let Ok(Ok(sample)) = next.await {
-                break sample;
-            }
+        let sensors = Key::Sensors(UUV1).to_keyexpr(run);
+        let Some(tag) = sniff::<SensorsTag>(&s, sensors, "SensorsTag", stop).await else {
+            return 0;
         };
-        // Undeclared at once: an undrained subscriber's queue fills and then
-        // blocks this session's receive thread, and with it `close`.
-        sniff.undeclare().await.unwrap();
-        let tag: SensorsTag = tags::decode(
-            sample.attachment().map(|a| a.to_bytes()).as_deref(),
-            "SensorsTag",
-        )
-        .unwrap();
-        let mut sent = 0u64;
+        let actuators = Key::Actuators(UUV1).to_keyexpr(run);
+        let Some(uuv1) = sniff::<ActuatorsTag>(&s, actuators, "ActuatorsTag", stop).await else {
+            return 0;
+        };
         let mut round = 0u64;
         while !stop.load(Ordering::Relaxed) {
-            for (key, payload, attachment) in forgeries(run, tag.episode.sim) {
+            for (key, payload, attachment) in forgeries(run, tag.episode.sim, uuv1.agent) {
                 let put = s.put(&key, payload);
                 match attachment {
                     Some(a) => put.attachment(a).await.unwrap(),
                     None => put.await.unwrap(),
                 }
-                sent += 1;
             }
             round += 1;
             // The first FLOOD rounds back to back, then one every 10 ms.
@@ -192,7 +225,7 @@ fn attack(ep: &str, run: &Run, stop: &AtomicBool) -> u64 {
             }
         }
         s.close().await.unwrap();
-        sent
+        round
     })
 }
 
@@ -217,9 +250,13 @@ fn every_attack_class_is_counted_and_leaves_the_episode_unchanged() {
     };
     let e = episode(&sim, Duration::from_secs(600));
     stop.store(true, Ordering::Relaxed);
-    let rounds = attacker.join().unwrap() / 7;
-    assert!(rounds > 0, "the attacker never saw a sensors message");
+    let rounds = attacker.join().unwrap();
+    assert!(
+        rounds > 0,
+        "the attacker never saw uuv1's sensors and actuators"
+    );
     let dropped = &e["dropped"];
+    assert!(counted(dropped, "mismatch") > 0, "forged hello: {dropped}");
     assert!(counted(dropped, "not_in_scenario") > 0, "{dropped}");
     assert!(counted(dropped, "unbound") > 0, "{dropped}");
     assert!(counted(dropped, "oversize") > 0, "{dropped}");
@@ -234,6 +271,7 @@ fn every_attack_class_is_counted_and_leaves_the_episode_unchanged() {
     eprintln!("{rounds} rounds; sim drops: {dropped}; agent drops: {reports:?}");
     let uuv1 = &reports["f0/uuv1"];
     assert!(counted(uuv1, "bad_value") > 0, "lockout waypoints: {uuv1}");
+    assert!(counted(uuv1, "unbound") > 0, "unasked welcomes: {uuv1}");
     assert!(
         counted(uuv1, "out_of_window") > 0,
         "far episodes and ticks: {uuv1}"
@@ -472,7 +510,7 @@ fn soak_200_episodes_with_kills_and_junk_stays_flat() {
     }
     let after = rss(&agents);
     stop.store(true, Ordering::Relaxed);
-    let rounds = attacker.join().unwrap() / 7;
+    let rounds = attacker.join().unwrap();
     eprintln!(
         "{EPISODES} episodes, {rounds} junk rounds, restarted {:?}, {held} held ticks; \
          RSS kB at episode 20 {before:?}, at the end {after:?} (sim, then {:?})",

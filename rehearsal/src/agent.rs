@@ -4,13 +4,13 @@
 //!
 //! The core says hello to the sim until a [`Welcome`] binds it (the sim's
 //! answer names the sim instance, its episode and tick), then takes sensors and
-//! frames from that sim only. It steps its [`VehicleComputer`] once per tick
-//! when it holds that tick's sensors and every frame the sim says it delivered
-//! ([`SensorsTag`]); in real time it steps on the sensors with whatever has
-//! arrived. It then yields its frames for the `tx` keys ([`TxTag`]) and its
-//! actuators, which carry `frames_sent`. The inbox is handed to the computer in
-//! the sim's delivery order, so the computer sees what it would see in the
-//! in-process loop.
+//! frames from that sim only, and no welcome until it says hello again. It
+//! steps its [`VehicleComputer`] once per tick when it holds that tick's
+//! sensors and every frame the sim says it delivered ([`SensorsTag`]); in real
+//! time it steps on the sensors with whatever has arrived. It then yields its
+//! frames for the `tx` keys ([`TxTag`]) and its actuators, which carry
+//! `frames_sent`. The inbox is handed to the computer in the sim's delivery
+//! order, so the computer sees what it would see in the in-process loop.
 
 use crate::drops::{Cause, DropLog, Drops};
 use crate::intake::{self, MAX_HELLO_BYTES};
@@ -150,6 +150,12 @@ impl AgentCore {
         self.drops.shed(n);
     }
 
+    /// The instance this process says hello with: what anyone reading its
+    /// tags learns (an attacker in the tests sniffs it).
+    pub fn instance(&self) -> u64 {
+        self.cfg.agent
+    }
+
     /// Whether a sim has welcomed this agent.
     pub fn bound(&self) -> bool {
         self.binding.is_some()
@@ -261,6 +267,22 @@ impl AgentCore {
         if w.agent != self.cfg.agent {
             let why = format!("a welcome for agent {:016x}", w.agent);
             return self.drops.drop(Cause::Unbound, key, why);
+        }
+        if self.hello_due.is_none() {
+            // Bound, and not asking: the binding stands until the sim's token
+            // comes back and this agent says hello again. Anyone who read the
+            // instances could have sent this welcome (a refusal would make
+            // the agent exit, another sim's acceptance would cut it off); a
+            // repeated answer from its sim changes nothing.
+            let same = self.binding.is_some_and(|b| b.sim == w.sim);
+            if !(same && w.verdict == Verdict::Accepted) {
+                let why = format!(
+                    "a welcome from sim {:016x} this agent did not ask for",
+                    w.sim
+                );
+                self.drops.drop(Cause::Unbound, key, why);
+            }
+            return;
         }
         match w.verdict {
             Verdict::Accepted => {

@@ -494,7 +494,8 @@ impl SimCore {
 
     /// A hello binds the vehicle to the process that sent it, unless another
     /// live process holds it (and was heard within [`TAKEOVER_SILENCE`]) or
-    /// the scenario or planner differ.
+    /// the scenario or planner differ. A binding that stands is never undone
+    /// by a hello: a refusal in the name of the bound process is not sent.
     fn hello(&mut self, key: &str, v: VehicleId, payload: &[u8], now: Instant) {
         if !self.ids.contains(&v) {
             return self.drops.drop(
@@ -540,6 +541,19 @@ impl SimCore {
                 _ => Verdict::Accepted,
             }
         };
+        if matches!(verdict, Verdict::Mismatch(_))
+            && self.roster.bound.get(&v) == Some(&hello.agent)
+        {
+            // The bound process proved its scenario and planner when it was
+            // bound, and a process never changes them: anyone who read its
+            // instance could have sent this, and the refusal would make the
+            // real process exit. Counted, not answered.
+            let why = format!(
+                "a hello of {v}'s bound process {:016x} with another scenario or planner",
+                hello.agent
+            );
+            return self.drops.drop(Cause::Mismatch, key, why);
+        }
         match &verdict {
             Verdict::Accepted => {
                 if self.roster.bound.insert(v, hello.agent) != Some(hello.agent) {

@@ -14,7 +14,9 @@ use hhma_links::wire::{self, Body, Envelope};
 use hhma_links::{Key, Link, VehicleId};
 use hhma_rehearsal::lines::SimEpisode;
 use hhma_rehearsal::loopback::{lockstep, Loopback};
-use hhma_rehearsal::tags::{self, ActuatorsTag, EpisodeTag, Hello, RxTag, SensorsTag, TxTag};
+use hhma_rehearsal::tags::{
+    self, ActuatorsTag, EpisodeTag, Hello, RxTag, SensorsTag, TxTag, Verdict, Welcome,
+};
 use hhma_rehearsal::Input;
 use hhma_sim::config::Scenario;
 
@@ -399,4 +401,56 @@ fn a_silent_vehicle_misses_its_ticks_then_holds() {
         "held from the fifth miss on"
     );
     assert_eq!(ep.total_misses(), misses);
+}
+
+#[test]
+fn a_standing_binding_is_undone_by_no_hello_or_welcome_anyone_could_send() {
+    let (ep, lb) = attacked(3, |lb| {
+        let run = lb.run_name().clone();
+        let real = lb.agents[&UUV1].instance();
+        // uuv1's own instance, sniffed from its tags, with another scenario.
+        let hello = Hello {
+            agent: real,
+            scenario: "0123456789abcdef".into(),
+            planner: None,
+        };
+        let welcome = |sim, verdict| Welcome {
+            agent: real,
+            sim,
+            episode: 0,
+            tick: 3,
+            verdict,
+        };
+        let refusal = Verdict::Mismatch("forged".into());
+        let to_uuv1 = |w: &Welcome| {
+            (
+                Some(UUV1),
+                Input::Sample {
+                    key: Key::Welcome(UUV1).to_keyexpr(&run),
+                    payload: tags::encode(w),
+                    attachment: None,
+                },
+            )
+        };
+        vec![
+            (
+                None,
+                Input::Sample {
+                    key: Key::Hello(UUV1).to_keyexpr(&run),
+                    payload: tags::encode(&hello),
+                    attachment: None,
+                },
+            ),
+            // Welcomes it never asked for: the sim's refusal, another sim's.
+            to_uuv1(&welcome(0x5157, refusal.clone())),
+            to_uuv1(&welcome(0x5157, Verdict::Taken("forged".into()))),
+            to_uuv1(&welcome(0xbad, refusal)),
+            to_uuv1(&welcome(0xbad, Verdict::Accepted)),
+        ]
+    });
+    assert_eq!(ep.dropped.mismatch, 1, "{:?}", ep.dropped);
+    let uuv1 = &lb.agents[&UUV1];
+    assert_eq!(uuv1.fatal(), None);
+    assert_eq!(uuv1.drops().unbound, 4, "{:?}", uuv1.drops());
+    assert_eq!(ep.total_misses(), 0);
 }
