@@ -27,7 +27,7 @@ use hhma_links::msg::{Actuators, Command, LinkMsg, Sensors};
 use hhma_links::wire::{self, Body, Envelope};
 use hhma_links::{Key, Run, VehicleId};
 use hhma_sim::config::Scenario;
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::time::{Duration, Instant};
 
 /// Ticks of inputs an agent buffers ahead of its computer: inputs for ticks
@@ -100,6 +100,9 @@ pub struct AgentCore {
     /// Whether the last sensors came from a real-time sim (no frame count).
     realtime: bool,
     pending: BTreeMap<u64, Pending>,
+    /// The rx indices of the frames the last step took (real time: their
+    /// replays are dropped).
+    consumed: BTreeSet<u32>,
     drops: DropLog,
     stepped: u64,
     hello_due: Option<Instant>,
@@ -127,6 +130,7 @@ impl AgentCore {
             last_tick: None,
             realtime: false,
             pending: BTreeMap::new(),
+            consumed: BTreeSet::new(),
             drops,
             stepped: 0,
             hello_due: Some(now),
@@ -370,6 +374,7 @@ impl AgentCore {
         self.episode = Some(tag);
         self.last_tick = None;
         self.pending.clear();
+        self.consumed.clear();
         true
     }
 
@@ -465,9 +470,20 @@ impl AgentCore {
         if !self.admit(key, tag.episode) {
             return;
         }
-        // In real time a frame that arrives after its step goes to the next.
+        // In real time a frame that arrives after its step goes to the next;
+        // one for an earlier step, or one the last step already had, is a
+        // replay.
         let tick = match self.last_tick {
-            Some(last) if tag.tick <= last && self.realtime => last.saturating_add(1),
+            Some(last) if tag.tick <= last && self.realtime => {
+                if tag.tick < last || self.consumed.contains(&tag.index) {
+                    let why = format!(
+                        "a replay: frame {} for step {}, after step {last}",
+                        tag.index, tag.tick
+                    );
+                    return self.drops.drop(Cause::OutOfWindow, key, why);
+                }
+                last.saturating_add(1)
+            }
             _ => tag.tick,
         };
         if !self.in_window(key, tick) {
@@ -525,7 +541,9 @@ impl AgentCore {
         let mine = std::mem::replace(&mut self.pending, later);
         let mut sensors = None;
         let mut inbox = Vec::new();
+        self.consumed.clear();
         for (tick, p) in mine {
+            self.consumed.extend(p.frames.keys());
             inbox.extend(p.frames.into_values());
             if tick == t {
                 sensors = p.sensors;

@@ -122,6 +122,12 @@ impl Loopback {
         &self.run
     }
 
+    /// The messages in flight, oldest first, with their receiver (`None`: the
+    /// sim): what an eavesdropper on the network sees, to replay.
+    pub fn in_flight(&self) -> impl Iterator<Item = &(Option<VehicleId>, Input)> {
+        self.queue.iter()
+    }
+
     /// Queues `input` for the sim (`None`) or an agent.
     pub fn inject(&mut self, to: Option<VehicleId>, input: Input) {
         self.queue.push_back((to, input));

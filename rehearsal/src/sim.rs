@@ -129,6 +129,9 @@ enum Pace {
         fresh: BTreeSet<VehicleId>,
         /// Frames each vehicle sent this tick (bounded like lockstep's).
         sent: BTreeMap<VehicleId, u32>,
+        /// (vehicle, tick, index) of the frames taken for this tick and the
+        /// previous one: a second copy is a replay.
+        taken: BTreeSet<(VehicleId, u64, u32)>,
         /// Per receiver, frames published so far this episode: the agent
         /// orders the frames of a step by it.
         rx_index: BTreeMap<VehicleId, u32>,
@@ -445,6 +448,7 @@ impl SimCore {
                 started,
                 fresh,
                 sent,
+                taken,
                 last_applied,
                 late,
                 ..
@@ -471,12 +475,16 @@ impl SimCore {
                             *late += 1;
                         }
                     }
-                    FromVehicle::Frame { frame, .. } => {
+                    FromVehicle::Frame { index, frame, .. } => {
                         let n = sent.entry(v).or_default();
                         if *n >= MAX_FRAMES_PER_TICK {
                             let why =
                                 format!("more than {MAX_FRAMES_PER_TICK} frames in tick {tick}");
                             return self.drops.drop(Cause::Overflow, key, why);
+                        }
+                        if !taken.insert((v, t, index)) {
+                            let why = format!("a replay of frame {index} of {v}'s tick {t}");
+                            return self.drops.drop(Cause::OutOfWindow, key, why);
                         }
                         *n += 1;
                         let end = ep.ocean.world().time() + self.cfg.scenario.mission.dt;
@@ -631,6 +639,7 @@ impl SimCore {
                 started: now,
                 fresh: BTreeSet::new(),
                 sent: BTreeMap::new(),
+                taken: BTreeSet::new(),
                 rx_index: BTreeMap::new(),
                 last_applied: BTreeMap::new(),
                 jitter: Vec::new(),
@@ -696,6 +705,7 @@ impl SimCore {
                 started,
                 fresh,
                 sent,
+                taken,
                 rx_index,
                 jitter,
                 ..
@@ -703,6 +713,7 @@ impl SimCore {
                 jitter.push(late_ms(now, wall(*started, t, self.cfg.speed)));
                 fresh.clear();
                 sent.clear();
+                taken.retain(|&(_, sent_at, _)| sent_at.saturating_add(1) >= tick);
                 rx(&mut self.transmits, ep.tag, tick, due, rx_index);
                 None
             }

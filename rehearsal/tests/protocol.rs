@@ -12,8 +12,9 @@ use hhma_links::msg::{
 };
 use hhma_links::wire::{self, Body, Envelope};
 use hhma_links::{Key, Link, VehicleId};
-use hhma_rehearsal::lines::SimEpisode;
+use hhma_rehearsal::lines::{ClockMode, SimEpisode};
 use hhma_rehearsal::loopback::{lockstep, Loopback};
+use hhma_rehearsal::sim::SimConfig;
 use hhma_rehearsal::tags::{
     self, ActuatorsTag, EpisodeTag, Hello, RxTag, SensorsTag, TxTag, Verdict, Welcome,
 };
@@ -453,4 +454,72 @@ fn a_standing_binding_is_undone_by_no_hello_or_welcome_anyone_could_send() {
     assert_eq!(uuv1.fatal(), None);
     assert_eq!(uuv1.drops().unbound, 4, "{:?}", uuv1.drops());
     assert_eq!(ep.total_misses(), 0);
+}
+
+fn realtime(seed: u64) -> SimConfig {
+    let mut cfg = lockstep(&short(), PlannerKind::Parallel, seed, 1);
+    cfg.clock = ClockMode::Realtime;
+    cfg
+}
+
+fn is_link_frame(input: &Input) -> bool {
+    matches!(input, Input::Sample { key, .. } if key.contains("/link/"))
+}
+
+#[test]
+fn realtime_replays_of_link_frames_are_counted_and_change_nothing() {
+    // Real time on the loopback's simulated clock is reproducible.
+    let mut reference = Loopback::new(realtime(1));
+    let clean = one(&mut reference);
+    let mut lb = Loopback::new(realtime(1));
+    let (mut early, mut later, mut replayed) = (Vec::new(), Vec::new(), 0);
+    let mut old_sent = false;
+    while lb.sim.outcome().is_none() && lb.step() {
+        let stepped = lb.agents[&UUV1].stepped();
+        let fresh: Vec<_> = lb
+            .in_flight()
+            .filter(|(_, i)| is_link_frame(i))
+            .cloned()
+            .collect();
+        if stepped < 10 {
+            for m in fresh {
+                if !early.contains(&m) {
+                    early.push(m);
+                }
+            }
+        } else if (60..70).contains(&stepped) {
+            // Every frame again, once its first copy was taken.
+            for m in fresh {
+                if !later.contains(&m) {
+                    later.push(m.clone());
+                    lb.inject(m.0, m.1);
+                    replayed += 1;
+                }
+            }
+        }
+        if stepped >= 60 && !old_sent {
+            // Frames of the first ten ticks, 50 ticks later.
+            for (to, input) in early.clone() {
+                lb.inject(to, input);
+            }
+            old_sent = true;
+        }
+    }
+    assert!(replayed > 0 && !early.is_empty());
+    let ep = one(&mut lb);
+    assert_eq!(
+        ep.result.links, clean.result.links,
+        "a replay was submitted again"
+    );
+    assert_eq!(ep.result.digest, clean.result.digest);
+    let drops = |lb: &Loopback, ep: &SimEpisode| {
+        lb.agents.values().map(|a| a.drops().total()).sum::<u64>() + ep.dropped.total()
+    };
+    let counted = drops(&lb, &ep) - drops(&reference, &clean);
+    assert_eq!(
+        counted,
+        (early.len() + replayed) as u64,
+        "every replay counted once: sim {:?}",
+        ep.dropped
+    );
 }
