@@ -135,7 +135,8 @@ pub fn operator_override(sc: &Scenario, o: &Override) -> Result<(), Violation> {
 /// summary, UAV → USV override) and its values are finite (and in the region,
 /// for an override). A waypoint command's sequence number is at most
 /// `tick + 1`: a USV raises it at most once per tick from 0, so a larger one is
-/// forged (and would make the UUV ignore every real command after it).
+/// forged (a UUV orders commands by delivery, not by it, so even a legal
+/// forged one is obeyed only until the next real command).
 /// Returns the link.
 pub fn link_frame(
     sc: &Scenario,

@@ -96,7 +96,6 @@ pub struct UuvComputer {
     brake: GeometricController,
     queue: VecDeque<[f32; 3]>,
     reached: VecDeque<[f32; 3]>,
-    last_seq: Option<u32>,
     last_heard: Option<u64>,
     /// Where it goes once lost ([`rally_point`]).
     rally: Vec3,
@@ -126,7 +125,6 @@ impl UuvComputer {
             set,
             queue: VecDeque::new(),
             reached: VecDeque::new(),
-            last_seq: None,
             last_heard: None,
             rally: rally_point(sc, f as usize),
             modem: Modem::new(&sc.links.acoustic, id),
@@ -147,11 +145,11 @@ impl UuvComputer {
         self.queue.iter()
     }
 
+    /// Takes the latest waypoint command. Commands are taken in delivery
+    /// order (the link's, which the sim stamps), never by their `seq`: a
+    /// number the sender chooses would let one forged command outrank every
+    /// real one after it.
     fn accept(&mut self, cmd: &MtpCommand) {
-        if self.last_seq.is_some_and(|last| cmd.seq < last) {
-            return;
-        }
-        self.last_seq = Some(cmd.seq);
         self.queue = cmd
             .waypoints
             .iter()
@@ -272,12 +270,13 @@ mod tests {
     }
 
     #[test]
-    fn stale_commands_skip_reached_waypoints_and_old_seqs_are_ignored() {
+    fn stale_commands_skip_reached_waypoints_and_the_latest_delivery_wins() {
         let mut sc = Scenario::default();
         sc.mission.motion = Motion::Ideal;
         let mut c = UuvComputer::new(VehicleId::Uuv { f: 0, i: 1 }, &sc, None);
         let a = [1.0f32, 0.0, -20.0];
         let b = [1.0f32, 10.0, -20.0];
+        let d = [30.0f32, 10.0, -20.0];
         let cmd = MtpCommand {
             seq: 3,
             waypoints: vec![a, b],
@@ -309,14 +308,14 @@ mod tests {
                 USV,
                 LinkMsg::Mtp(MtpCommand {
                     seq: 2,
-                    waypoints: vec![a],
+                    waypoints: vec![d],
                 }),
             )],
         );
         assert_eq!(
             c.queue().copied().collect::<Vec<_>>(),
-            vec![b],
-            "older seq ignored"
+            vec![d],
+            "a lower seq delivered later still wins"
         );
     }
 

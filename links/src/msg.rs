@@ -147,7 +147,9 @@ impl UuvSensors {
 /// it, so a UUV on a planned path keeps moving while the next command is in transit.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MtpCommand {
-    /// Increases with every plan change; a UUV ignores commands older than the last.
+    /// Increases with every plan change (the plan's number, for logs and
+    /// recordings). A UUV takes commands in delivery order, not by this
+    /// number, which anyone who forges a command chooses.
     pub seq: u32,
     /// Earth-frame points to visit in order; the first is the MTP (1 to 4 entries).
     pub waypoints: Vec<[f32; 3]>,

@@ -456,6 +456,64 @@ fn a_standing_binding_is_undone_by_no_hello_or_welcome_anyone_could_send() {
     assert_eq!(ep.total_misses(), 0);
 }
 
+/// Where uuv1 ends the episode when a forged waypoint command reaches it at
+/// tick 31 (`forge`), or `None` for the clean run.
+fn uuv1_end(forge: Option<[f32; 3]>) -> [f64; 3] {
+    let mut cfg = lockstep(&short(), PlannerKind::Parallel, 1, 1);
+    cfg.trace = true;
+    let mut lb = Loopback::new(cfg);
+    let mut done = forge.is_none();
+    while lb.sim.outcome().is_none() && lb.step() {
+        let Some(point) = forge.filter(|_| !done && lb.agents[&UUV1].stepped() >= 30) else {
+            continue;
+        };
+        // The legal sequence number for tick 31 (at most tick + 1), with the
+        // sim's instance read off any sensors: obeyed, as a real one would be.
+        let mtp = LinkMsg::Mtp(MtpCommand {
+            seq: 32,
+            waypoints: vec![point],
+        });
+        let tag = RxTag {
+            episode: EpisodeTag {
+                sim: 0x5157,
+                episode: 0,
+            },
+            tick: 31,
+            index: 200,
+        };
+        let key = Key::LinkRx {
+            link: Link::Acoustic,
+            dst: UUV1,
+        }
+        .to_keyexpr(lb.run_name());
+        let input = sample(key, Body::Link(mtp), 31, USV, Some(tags::encode(&tag)));
+        lb.inject(Some(UUV1), input);
+        done = true;
+    }
+    let ep = one(&mut lb);
+    let last = ep.trace.expect("a trace").pop().expect("some ticks");
+    let p = last.uuvs[0].pose;
+    [p[0], p[1], p[2]]
+}
+
+#[test]
+fn one_forged_waypoint_command_lasts_until_the_usvs_next() {
+    let point = [200.0f32, 200.0, -190.0];
+    let away = |p: [f64; 3]| {
+        (0..3)
+            .map(|k| (p[k] - point[k] as f64).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let (clean, forged) = (away(uuv1_end(None)), away(uuv1_end(Some(point))));
+    // Obeyed for the few ticks until the USV's next command (at most its
+    // resend period), not parked there for the 89 ticks left.
+    assert!(
+        forged > clean - 20.0,
+        "uuv1 ends {forged:.0} m from the forged point, {clean:.0} m in the clean run"
+    );
+}
+
 fn realtime(seed: u64) -> SimConfig {
     let mut cfg = lockstep(&short(), PlannerKind::Parallel, seed, 1);
     cfg.clock = ClockMode::Realtime;
