@@ -4,13 +4,13 @@
 //!
 //! The core says hello to the sim until a [`Welcome`] binds it (the sim's
 //! answer names the sim instance, its episode and tick), then takes sensors and
-//! frames from that sim only. It steps its [`VehicleComputer`] once per tick
-//! when it holds that tick's sensors and every frame the sim says it delivered
-//! ([`SensorsTag`]); in real time it steps on the sensors with whatever has
-//! arrived. It then yields its frames for the `tx` keys ([`TxTag`]) and its
-//! actuators, which carry `frames_sent`. The inbox is handed to the computer in
-//! the sim's delivery order, so the computer sees what it would see in the
-//! in-process loop.
+//! frames from that sim only, and no welcome until it says hello again. It
+//! steps its [`VehicleComputer`] once per tick when it holds that tick's
+//! sensors and every frame the sim says it delivered ([`SensorsTag`]); in real
+//! time it steps on the sensors with whatever has arrived. It then yields its
+//! frames for the `tx` keys ([`TxTag`]) and its actuators, which carry
+//! `frames_sent`. The inbox is handed to the computer in the sim's delivery
+//! order, so the computer sees what it would see in the in-process loop.
 
 use crate::drops::{Cause, DropLog, Drops};
 use crate::intake::{self, MAX_HELLO_BYTES};
@@ -27,7 +27,7 @@ use hhma_links::msg::{Actuators, Command, LinkMsg, Sensors};
 use hhma_links::wire::{self, Body, Envelope};
 use hhma_links::{Key, Run, VehicleId};
 use hhma_sim::config::Scenario;
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::time::{Duration, Instant};
 
 /// Ticks of inputs an agent buffers ahead of its computer: inputs for ticks
@@ -100,6 +100,9 @@ pub struct AgentCore {
     /// Whether the last sensors came from a real-time sim (no frame count).
     realtime: bool,
     pending: BTreeMap<u64, Pending>,
+    /// The rx indices of the frames the last step took (real time: their
+    /// replays are dropped).
+    consumed: BTreeSet<u32>,
     drops: DropLog,
     stepped: u64,
     hello_due: Option<Instant>,
@@ -127,6 +130,7 @@ impl AgentCore {
             last_tick: None,
             realtime: false,
             pending: BTreeMap::new(),
+            consumed: BTreeSet::new(),
             drops,
             stepped: 0,
             hello_due: Some(now),
@@ -148,6 +152,12 @@ impl AgentCore {
     /// Counts `n` messages the shell shed because its inbox was full.
     pub fn shed(&mut self, n: u64) {
         self.drops.shed(n);
+    }
+
+    /// The instance this process says hello with: what anyone reading its
+    /// tags learns (an attacker in the tests sniffs it).
+    pub fn instance(&self) -> u64 {
+        self.cfg.agent
     }
 
     /// Whether a sim has welcomed this agent.
@@ -262,6 +272,22 @@ impl AgentCore {
             let why = format!("a welcome for agent {:016x}", w.agent);
             return self.drops.drop(Cause::Unbound, key, why);
         }
+        if self.hello_due.is_none() {
+            // Bound, and not asking: the binding stands until the sim's token
+            // comes back and this agent says hello again. Anyone who read the
+            // instances could have sent this welcome (a refusal would make
+            // the agent exit, another sim's acceptance would cut it off); a
+            // repeated answer from its sim changes nothing.
+            let same = self.binding.is_some_and(|b| b.sim == w.sim);
+            if !(same && w.verdict == Verdict::Accepted) {
+                let why = format!(
+                    "a welcome from sim {:016x} this agent did not ask for",
+                    w.sim
+                );
+                self.drops.drop(Cause::Unbound, key, why);
+            }
+            return;
+        }
         match w.verdict {
             Verdict::Accepted => {
                 if self.binding.is_none_or(|b| b.sim != w.sim) {
@@ -348,6 +374,7 @@ impl AgentCore {
         self.episode = Some(tag);
         self.last_tick = None;
         self.pending.clear();
+        self.consumed.clear();
         true
     }
 
@@ -443,9 +470,20 @@ impl AgentCore {
         if !self.admit(key, tag.episode) {
             return;
         }
-        // In real time a frame that arrives after its step goes to the next.
+        // In real time a frame that arrives after its step goes to the next;
+        // one for an earlier step, or one the last step already had, is a
+        // replay.
         let tick = match self.last_tick {
-            Some(last) if tag.tick <= last && self.realtime => last.saturating_add(1),
+            Some(last) if tag.tick <= last && self.realtime => {
+                if tag.tick < last || self.consumed.contains(&tag.index) {
+                    let why = format!(
+                        "a replay: frame {} for step {}, after step {last}",
+                        tag.index, tag.tick
+                    );
+                    return self.drops.drop(Cause::OutOfWindow, key, why);
+                }
+                last.saturating_add(1)
+            }
             _ => tag.tick,
         };
         if !self.in_window(key, tick) {
@@ -503,7 +541,9 @@ impl AgentCore {
         let mine = std::mem::replace(&mut self.pending, later);
         let mut sensors = None;
         let mut inbox = Vec::new();
+        self.consumed.clear();
         for (tick, p) in mine {
+            self.consumed.extend(p.frames.keys());
             inbox.extend(p.frames.into_values());
             if tick == t {
                 sensors = p.sensors;

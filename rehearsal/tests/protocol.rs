@@ -12,9 +12,12 @@ use hhma_links::msg::{
 };
 use hhma_links::wire::{self, Body, Envelope};
 use hhma_links::{Key, Link, VehicleId};
-use hhma_rehearsal::lines::SimEpisode;
+use hhma_rehearsal::lines::{ClockMode, SimEpisode};
 use hhma_rehearsal::loopback::{lockstep, Loopback};
-use hhma_rehearsal::tags::{self, ActuatorsTag, EpisodeTag, Hello, RxTag, SensorsTag, TxTag};
+use hhma_rehearsal::sim::SimConfig;
+use hhma_rehearsal::tags::{
+    self, ActuatorsTag, EpisodeTag, Hello, RxTag, SensorsTag, TxTag, Verdict, Welcome,
+};
 use hhma_rehearsal::Input;
 use hhma_sim::config::Scenario;
 
@@ -399,4 +402,182 @@ fn a_silent_vehicle_misses_its_ticks_then_holds() {
         "held from the fifth miss on"
     );
     assert_eq!(ep.total_misses(), misses);
+}
+
+#[test]
+fn a_standing_binding_is_undone_by_no_hello_or_welcome_anyone_could_send() {
+    let (ep, lb) = attacked(3, |lb| {
+        let run = lb.run_name().clone();
+        let real = lb.agents[&UUV1].instance();
+        // uuv1's own instance, sniffed from its tags, with another scenario.
+        let hello = Hello {
+            agent: real,
+            scenario: "0123456789abcdef".into(),
+            planner: None,
+        };
+        let welcome = |sim, verdict| Welcome {
+            agent: real,
+            sim,
+            episode: 0,
+            tick: 3,
+            verdict,
+        };
+        let refusal = Verdict::Mismatch("forged".into());
+        let to_uuv1 = |w: &Welcome| {
+            (
+                Some(UUV1),
+                Input::Sample {
+                    key: Key::Welcome(UUV1).to_keyexpr(&run),
+                    payload: tags::encode(w),
+                    attachment: None,
+                },
+            )
+        };
+        vec![
+            (
+                None,
+                Input::Sample {
+                    key: Key::Hello(UUV1).to_keyexpr(&run),
+                    payload: tags::encode(&hello),
+                    attachment: None,
+                },
+            ),
+            // Welcomes it never asked for: the sim's refusal, another sim's.
+            to_uuv1(&welcome(0x5157, refusal.clone())),
+            to_uuv1(&welcome(0x5157, Verdict::Taken("forged".into()))),
+            to_uuv1(&welcome(0xbad, refusal)),
+            to_uuv1(&welcome(0xbad, Verdict::Accepted)),
+        ]
+    });
+    assert_eq!(ep.dropped.mismatch, 1, "{:?}", ep.dropped);
+    let uuv1 = &lb.agents[&UUV1];
+    assert_eq!(uuv1.fatal(), None);
+    assert_eq!(uuv1.drops().unbound, 4, "{:?}", uuv1.drops());
+    assert_eq!(ep.total_misses(), 0);
+}
+
+/// Where uuv1 ends the episode when a forged waypoint command reaches it at
+/// tick 31 (`forge`), or `None` for the clean run.
+fn uuv1_end(forge: Option<[f32; 3]>) -> [f64; 3] {
+    let mut cfg = lockstep(&short(), PlannerKind::Parallel, 1, 1);
+    cfg.trace = true;
+    let mut lb = Loopback::new(cfg);
+    let mut done = forge.is_none();
+    while lb.sim.outcome().is_none() && lb.step() {
+        let Some(point) = forge.filter(|_| !done && lb.agents[&UUV1].stepped() >= 30) else {
+            continue;
+        };
+        // The legal sequence number for tick 31 (at most tick + 1), with the
+        // sim's instance read off any sensors: obeyed, as a real one would be.
+        let mtp = LinkMsg::Mtp(MtpCommand {
+            seq: 32,
+            waypoints: vec![point],
+        });
+        let tag = RxTag {
+            episode: EpisodeTag {
+                sim: 0x5157,
+                episode: 0,
+            },
+            tick: 31,
+            index: 200,
+        };
+        let key = Key::LinkRx {
+            link: Link::Acoustic,
+            dst: UUV1,
+        }
+        .to_keyexpr(lb.run_name());
+        let input = sample(key, Body::Link(mtp), 31, USV, Some(tags::encode(&tag)));
+        lb.inject(Some(UUV1), input);
+        done = true;
+    }
+    let ep = one(&mut lb);
+    let last = ep.trace.expect("a trace").pop().expect("some ticks");
+    let p = last.uuvs[0].pose;
+    [p[0], p[1], p[2]]
+}
+
+#[test]
+fn one_forged_waypoint_command_lasts_until_the_usvs_next() {
+    let point = [200.0f32, 200.0, -190.0];
+    let away = |p: [f64; 3]| {
+        (0..3)
+            .map(|k| (p[k] - point[k] as f64).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let (clean, forged) = (away(uuv1_end(None)), away(uuv1_end(Some(point))));
+    // Obeyed for the few ticks until the USV's next command (at most its
+    // resend period), not parked there for the 89 ticks left.
+    assert!(
+        forged > clean - 20.0,
+        "uuv1 ends {forged:.0} m from the forged point, {clean:.0} m in the clean run"
+    );
+}
+
+fn realtime(seed: u64) -> SimConfig {
+    let mut cfg = lockstep(&short(), PlannerKind::Parallel, seed, 1);
+    cfg.clock = ClockMode::Realtime;
+    cfg
+}
+
+fn is_link_frame(input: &Input) -> bool {
+    matches!(input, Input::Sample { key, .. } if key.contains("/link/"))
+}
+
+#[test]
+fn realtime_replays_of_link_frames_are_counted_and_change_nothing() {
+    // Real time on the loopback's simulated clock is reproducible.
+    let mut reference = Loopback::new(realtime(1));
+    let clean = one(&mut reference);
+    let mut lb = Loopback::new(realtime(1));
+    let (mut early, mut later, mut replayed) = (Vec::new(), Vec::new(), 0);
+    let mut old_sent = false;
+    while lb.sim.outcome().is_none() && lb.step() {
+        let stepped = lb.agents[&UUV1].stepped();
+        let fresh: Vec<_> = lb
+            .in_flight()
+            .filter(|(_, i)| is_link_frame(i))
+            .cloned()
+            .collect();
+        if stepped < 10 {
+            for m in fresh {
+                if !early.contains(&m) {
+                    early.push(m);
+                }
+            }
+        } else if (60..70).contains(&stepped) {
+            // Every frame again, once its first copy was taken.
+            for m in fresh {
+                if !later.contains(&m) {
+                    later.push(m.clone());
+                    lb.inject(m.0, m.1);
+                    replayed += 1;
+                }
+            }
+        }
+        if stepped >= 60 && !old_sent {
+            // Frames of the first ten ticks, 50 ticks later.
+            for (to, input) in early.clone() {
+                lb.inject(to, input);
+            }
+            old_sent = true;
+        }
+    }
+    assert!(replayed > 0 && !early.is_empty());
+    let ep = one(&mut lb);
+    assert_eq!(
+        ep.result.links, clean.result.links,
+        "a replay was submitted again"
+    );
+    assert_eq!(ep.result.digest, clean.result.digest);
+    let drops = |lb: &Loopback, ep: &SimEpisode| {
+        lb.agents.values().map(|a| a.drops().total()).sum::<u64>() + ep.dropped.total()
+    };
+    let counted = drops(&lb, &ep) - drops(&reference, &clean);
+    assert_eq!(
+        counted,
+        (early.len() + replayed) as u64,
+        "every replay counted once: sim {:?}",
+        ep.dropped
+    );
 }
