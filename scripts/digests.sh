@@ -13,7 +13,7 @@ seed="${3:-1}"
 [ -x "$hhma" ] || { echo "error: no hhma binary at '$hhma' (build it, or pass its path)" >&2; exit 1; }
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
-for planner in rl homing parallel dense-parallel extended-square dense-extended-square oracle; do
+for planner in rl homing bayes parallel dense-parallel extended-square dense-extended-square oracle; do
     for transport in in-process zenoh; do
         flag=()
         [ "$transport" = in-process ] && flag=(--in-process)

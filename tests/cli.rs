@@ -668,3 +668,30 @@ fn search_training_takes_every_formation_of_a_scenario() {
 fn search_training_takes_a_drift_range() {
     short_search_twice("train-drift", "configs/drift-range.toml");
 }
+
+/// The `bayes` planner's smoke: 200 kinematic episodes of the paper's
+/// scenario (seeds 1–200, a 1000 s limit), at least 99 % found.
+#[test]
+fn bayes_finds_the_target_in_99_percent_of_200_episodes() {
+    let d = scratch("bayes-smoke");
+    let out = hhma(&[
+        "eval",
+        "--planner",
+        "bayes",
+        "--episodes",
+        "200",
+        "--max-time",
+        "1000",
+        "--motion",
+        "kinematic",
+        "--json",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    let v = last_json(&out);
+    let bayes = &v["planners"][0];
+    assert_eq!(bayes["planner"], "bayes");
+    let rate = bayes["success_rate"].as_f64().unwrap();
+    assert!(rate >= 0.99, "bayes found {:.1} %", 100.0 * rate);
+}

@@ -114,6 +114,27 @@ fn lockstep_over_zenoh_equals_in_process_rl_20_seeds() {
     compare("rl", 300, 20, "300");
 }
 
+/// The `bayes` planner over Zenoh: the belief in the `hhma-usv` learns from
+/// the reports as delivered over Zenoh (every one, late ones included), the
+/// same summary and digest as in process.
+#[test]
+fn lockstep_over_zenoh_equals_in_process_bayes_20_seeds() {
+    compare("bayes", 700, 20, "300");
+}
+
+/// `bayes` with a drifting target (speeds drawn up to 1 m/s): the belief's
+/// motion layers, folded at the walls, as in process.
+#[test]
+fn lockstep_over_zenoh_equals_in_process_bayes_with_a_drifting_target() {
+    compare_with(
+        "bayes",
+        800,
+        4,
+        "200",
+        &["--config", "configs/drift-range.toml"],
+    );
+}
+
 /// A drifting target (speeds drawn up to 1 m/s): the USV's drift tracker runs
 /// in the `hhma-usv` as in process, from the reports it heard.
 #[test]
