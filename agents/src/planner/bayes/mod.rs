@@ -50,6 +50,18 @@ const SEARCH_OVERSHOOT: f64 = 0.3;
 const PURSUE_WITHIN: f64 = 0.6;
 /// How far past the aim point a pursuing UUV is sent, in sonar ranges.
 const PURSUIT_OVERSHOOT: f64 = 0.5;
+/// The steepest line a pursuing UUV crosses its aim on (rad): the geometric
+/// controller keeps the bow level, so a target ahead on a line of slope α is
+/// at elevation α, and must stay inside the sonar's ±60° (seed 114 of the
+/// paper's scenario was missed by UUVs that dived through the target).
+const STEEPEST_PURSUIT: f64 = std::f64::consts::FRAC_PI_4;
+/// A steep pursuit first comes level with the aim this far short of it, in
+/// sonar ranges.
+const STANDOFF: f64 = 0.25;
+/// A pursuing UUV this close to the waypoint beyond its aim, in sonar
+/// ranges, has crossed it and is sent back through it (it used to hold
+/// there for good).
+const REPURSUE_WITHIN: f64 = 0.1;
 /// A pursuit MTP is sent again only when its aim moved this far (m).
 const PURSUIT_STEP: f64 = 1.0;
 /// The credible mass of the reported radius.
@@ -60,8 +72,14 @@ const CREDIBLE: f64 = 0.9;
 enum Aim {
     /// A search window: its centre cell and the waypoint sent for it.
     Window { cell: usize, waypoint: Vec3 },
-    /// The pursuit's aim point and the waypoint sent for it.
-    Pursuit { aim: Vec3, waypoint: Vec3 },
+    /// The pursuit's aim point and the waypoints sent for it: a level
+    /// approach point when the line to the aim is too steep, then a point
+    /// beyond the aim.
+    Pursuit {
+        aim: Vec3,
+        approach: Option<Vec3>,
+        beyond: Vec3,
+    },
 }
 
 /// The Bayesian search planner of one formation's USV.
@@ -117,19 +135,48 @@ impl BayesPlanner {
         self.clamp(to + ahead)
     }
 
-    fn pursue(&mut self, i: usize, from: &Vec3, mean: &Vec3, velocity: &Vec3) -> Vec3 {
+    fn pursue(
+        &mut self,
+        i: usize,
+        from: &Vec3,
+        heading: f64,
+        mean: &Vec3,
+        velocity: &Vec3,
+    ) -> Vec<Vec3> {
         let lead = mean + velocity * ((mean - from).norm() / self.speed);
-        if let Some(Aim::Pursuit { aim, waypoint }) = self.aims[i] {
-            if (aim - lead).norm() < PURSUIT_STEP {
-                return waypoint;
+        if let Some(Aim::Pursuit {
+            aim,
+            approach,
+            beyond,
+        }) = self.aims[i]
+        {
+            let passed = (beyond - from).norm() < REPURSUE_WITHIN * self.range;
+            if (aim - lead).norm() < PURSUIT_STEP && !passed {
+                return approach.into_iter().chain([beyond]).collect();
             }
         }
-        let waypoint = self.past(from, &lead, PURSUIT_OVERSHOOT * self.range);
+        let d = lead - from;
+        let horizontal = d.x.hypot(d.y);
+        let overshoot = PURSUIT_OVERSHOOT * self.range;
+        let (approach, beyond) = if d.z.abs() <= horizontal * STEEPEST_PURSUIT.tan() {
+            (None, self.past(from, &lead, overshoot))
+        } else {
+            // Too steep for the level sonar to keep the target in its sector:
+            // come level with it first, a standoff short of it, then cross it.
+            let across = if horizontal > 1.0 {
+                Vec3::new(d.x / horizontal, d.y / horizontal, 0.0)
+            } else {
+                Vec3::new(heading.cos(), heading.sin(), 0.0)
+            };
+            let standoff = self.clamp(lead - across * (STANDOFF * self.range));
+            (Some(standoff), self.clamp(lead + across * overshoot))
+        };
         self.aims[i] = Some(Aim::Pursuit {
             aim: lead,
-            waypoint,
+            approach,
+            beyond,
         });
-        waypoint
+        approach.into_iter().chain([beyond]).collect()
     }
 
     fn search(&mut self, i: usize, from: &Vec3, windows: &mut Windows) -> Vec3 {
@@ -181,12 +228,16 @@ impl Planner for BayesPlanner {
         for (i, view) in input.uuvs.iter().enumerate() {
             let Some(view) = view else { continue };
             let from = view.position();
-            let w = if pursuing {
-                self.pursue(i, &from, &mean, &velocity)
+            let path = if pursuing {
+                let heading = f64::from(view.report.pose[4]);
+                self.pursue(i, &from, heading, &mean, &velocity)
             } else {
-                self.search(i, &from, &mut windows)
+                vec![self.search(i, &from, &mut windows)]
             };
-            plan.waypoints[i] = vec![[w.x as f32, w.y as f32, w.z as f32]];
+            plan.waypoints[i] = path
+                .iter()
+                .map(|w| [w.x as f32, w.y as f32, w.z as f32])
+                .collect();
         }
         plan.estimate = Some([mean.x, mean.y, mean.z, radius]);
         plan
@@ -311,5 +362,86 @@ impl Windows {
             }
         }
         self.tabulate();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planner::UuvView;
+    use hhma_links::msg::UuvReport;
+
+    /// UUV `i`'s report of `tick`.
+    fn report(i: usize, tick: u64, pose: [f32; 5], kappa: [f32; 4]) -> (usize, UuvReport) {
+        let vel = [0.0; 5];
+        (
+            i,
+            UuvReport {
+                tick,
+                pose,
+                vel,
+                kappa,
+            },
+        )
+    }
+
+    /// The plan for the reporting UUV, the only one heard this tick.
+    fn plan(p: &mut BayesPlanner, (i, r): (usize, UuvReport)) -> Vec<[f32; 3]> {
+        let mut uuvs = [None; UUVS_PER_FORMATION];
+        uuvs[i] = Some(UuvView { report: r, age: 0 });
+        let input = PlanInput {
+            tick: r.tick,
+            uuvs: &uuvs,
+            reports: &[(i, r)],
+            oracle_target: None,
+            estimate: [0.0; 4],
+        };
+        p.plan(&input).waypoints[i].clone()
+    }
+
+    /// A UUV above a detected target is not sent straight down through it
+    /// (its level sonar would not see it there): it comes level with the
+    /// target short of it, then crosses it; and once past, it is sent back.
+    #[test]
+    fn a_steep_pursuit_comes_level_first_and_a_passed_uuv_turns_back() {
+        let sc = Scenario::default();
+        let mut p = BayesPlanner::new(&sc, 0);
+        let target = [100.0f32, 100.0, -120.0];
+        let seen = [1.0, target[0], target[1], target[2]];
+        // UUV 2's detections, level with the target, pin it down.
+        for tick in 0..8 {
+            let x = 60.0 + 2.0 * tick as f32;
+            plan(&mut p, report(1, tick, [x, 100.0, -120.0, 0.0, 0.0], seen));
+        }
+        // UUV 1, 80 m above it.
+        let above = plan(
+            &mut p,
+            report(0, 8, [100.0, 100.0, -40.0, 0.0, 0.0], [0.0; 4]),
+        );
+        assert_eq!(above.len(), 2, "{above:?}");
+        let [first, last] = [above[0], above[1]];
+        assert!(
+            (first[2] - target[2]).abs() < 5.0 && (last[2] - target[2]).abs() < 5.0,
+            "{above:?}"
+        );
+        let across = (first[0] - last[0]).hypot(first[1] - last[1]);
+        assert!(
+            across > 0.5 * sc.sonar.range as f32,
+            "crosses it level: {above:?}"
+        );
+        // UUV 3, level with it and near: one waypoint past it; once there,
+        // one back through it.
+        let level = plan(&mut p, report(2, 9, [80.0, 100.0, -120.0, 0.0, 0.0], seen));
+        assert_eq!(level.len(), 1, "{level:?}");
+        assert!(level[0][0] > target[0] + 20.0, "past it: {level:?}");
+        let at = level[0];
+        let back = plan(
+            &mut p,
+            report(2, 10, [at[0], at[1], at[2], 0.0, 0.0], [0.0; 4]),
+        );
+        assert!(
+            back[back.len() - 1][0] < target[0] - 20.0,
+            "back through it: {back:?}"
+        );
     }
 }
