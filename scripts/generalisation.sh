@@ -1,22 +1,22 @@
 #!/usr/bin/env bash
-# The generalisation table: rl, homing, oracle and the best sweep (the dense
-# extended square: the highest success of the paper's four on its scenario,
-# kinematic) on scenarios
+# The generalisation table: rl, homing, bayes, oracle and the best sweep (the
+# dense extended square: the highest success of the paper's four on its
+# scenario, kinematic) on scenarios
 # beyond the paper's one (two formations, other sonar ranges, a drifting
 # target, degraded links), N episodes per cell, kinematic motion.
 #
 #   bash scripts/generalisation.sh [HHMA_BINARY] [N] [N_SWEEP] [OUT_DIR] [OURS_FLAGS]
 #
 # OURS_FLAGS (one string, e.g. "--set mission.home_on_contact=true") is added
-# to every cell for rl and homing only: the oracle and the sweep stay the
-# reference they are in the default table.
-# rl, homing and oracle run N episodes per cell (default 1000) with a 1000 s
+# to every cell for rl, homing and bayes only: the oracle and the sweep stay
+# the reference they are in the default table.
+# rl, homing, bayes and oracle run N episodes per cell (default 1000) with a 1000 s
 # limit; the sweep, whose episodes are 20-100x longer, N_SWEEP (default 200)
 # with the scenario's limit. Prints a Markdown table (and writes
 # OUT_DIR/generalisation.md and .json): per cell each planner's success rate
-# and mean search time, rl's time over the oracle's, and whether rl meets the
-# target (success >= 99 %, or the oracle's own rate if lower, and mean time
-# <= 1.5x the oracle's).
+# and mean search time, rl's and bayes's times over the oracle's, and whether
+# each meets the target (success >= 99 %, or the oracle's own rate if lower,
+# and mean time <= 1.5x the oracle's).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 hhma="${1:-${CARGO_TARGET_DIR:-$HOME/.cache/hhma-target}/debug/hhma}"
@@ -43,8 +43,8 @@ for cell in "${cells[@]}"; do
     name="${cell%%|*}"
     read -r -a flags <<< "${cell#*|}"
     dir="$out/$(echo "$name" | tr -c 'a-z0-9.\n' '-')"
-    echo "generalisation: $name ($episodes episodes of rl, homing, oracle; $sweep_episodes of the sweep)" >&2
-    "$hhma" eval "${flags[@]}" "${ours[@]}" --planner rl,homing --episodes "$episodes" --max-time 1000 \
+    echo "generalisation: $name ($episodes episodes of rl, homing, bayes, oracle; $sweep_episodes of the sweep)" >&2
+    "$hhma" eval "${flags[@]}" "${ours[@]}" --planner rl,homing,bayes --episodes "$episodes" --max-time 1000 \
         --motion kinematic --json --out "$dir" | tail -n 1 > "$dir.json"
     "$hhma" eval "${flags[@]}" --planner oracle --episodes "$episodes" --max-time 1000 \
         --motion kinematic --json --out "$dir-oracle" | tail -n 1 > "$dir-oracle.json"
@@ -63,19 +63,24 @@ for cell in cells:
              for part in ("", "-oracle", "-sweep")
              for p in json.load(open(f"{out}/{slug(name)}{part}.json"))["planners"]}
     best = stats["dense-extended-square"]
-    rl, oracle = stats["rl"], stats["oracle"]
-    ratio = rl["mean_success_time_s"] / oracle["mean_success_time_s"]
+    oracle = stats["oracle"]
     need = min(0.99, oracle["success_rate"])
-    met = rl["success_rate"] >= need and ratio <= 1.5
+    ratio, met = {}, {}
+    for p in ("rl", "bayes"):
+        ratio[p] = stats[p]["mean_success_time_s"] / oracle["mean_success_time_s"]
+        met[p] = stats[p]["success_rate"] >= need and ratio[p] <= 1.5
     fig = lambda s: f'{100 * s["success_rate"]:.1f} % / {s["mean_success_time_s"]:.1f} s'
-    rows.append(f'| {name} | {fig(rl)} | {fig(stats["homing"])} | {fig(oracle)} | '
-                f'{fig(best)} | {ratio:.2f} | {"yes" if met else "no"} |')
+    yes = lambda p: "yes" if met[p] else "no"
+    rows.append(f'| {name} | {fig(stats["rl"])} | {fig(stats["homing"])} | {fig(stats["bayes"])} | '
+                f'{fig(oracle)} | {fig(best)} | {ratio["rl"]:.2f} | {yes("rl")} | '
+                f'{ratio["bayes"]:.2f} | {yes("bayes")} |')
     doc.append({"cell": name, "flags": flags, "rl_homing_flags": os.environ["OURS"],
                 "planners": list(stats.values()),
-                "rl_time_over_oracle": ratio, "target_met": met})
+                "rl_time_over_oracle": ratio["rl"], "target_met": met["rl"],
+                "bayes_time_over_oracle": ratio["bayes"], "bayes_target_met": met["bayes"]})
 table = "\n".join([
-    "| cell | rl | homing | oracle | dense extended square | rl time / oracle | target met |",
-    "|---|---:|---:|---:|---:|---:|---|",
+    "| cell | rl | homing | bayes | oracle | dense extended square | rl time / oracle | rl target met | bayes time / oracle | bayes target met |",
+    "|---|---:|---:|---:|---:|---:|---:|---|---:|---|",
     *rows,
 ])
 print(table)
