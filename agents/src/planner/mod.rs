@@ -14,7 +14,7 @@ mod orbit;
 mod rl;
 mod sweep;
 
-pub use bayes::{fold, BayesPlanner, Belief, P_MISS};
+pub use bayes::BayesPlanner;
 pub use drift::DriftTracker;
 pub use homing::{HomingEstimator, HomingPlanner, HomingRules};
 pub use oracle::Oracle;

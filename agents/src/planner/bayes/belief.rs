@@ -38,7 +38,7 @@ const DIRECTIONS: usize = 12;
 /// Speeds a drift drawn `up-to` its bound is spread over.
 const SPEEDS: usize = 3;
 /// What a state inside a report's cleared sector keeps of its weight.
-pub const P_MISS: f64 = 0.02;
+const P_MISS: f64 = 0.02;
 /// A state outside every possible sector of a detection keeps this fraction
 /// of the largest likelihood.
 const OUTSIDE_DETECTION: f64 = 1e-6;

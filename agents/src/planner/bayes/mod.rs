@@ -23,7 +23,7 @@
 
 mod belief;
 
-pub use belief::{fold, Belief, P_MISS};
+use belief::Belief;
 
 use super::{Plan, PlanInput, Planner};
 use hhma_sim::config::Scenario;
@@ -111,11 +111,6 @@ impl BayesPlanner {
             range: sc.sonar.range,
             aims: [None; UUVS_PER_FORMATION],
         }
-    }
-
-    /// The belief, as the reports so far left it.
-    pub fn belief(&self) -> &Belief {
-        &self.belief
     }
 
     fn clamp(&self, p: Vec3) -> Vec3 {
@@ -223,7 +218,7 @@ impl Planner for BayesPlanner {
         } else {
             Vec3::zeros()
         };
-        let mut windows = Windows::new(&mass, self.belief.shape());
+        let mut windows = Windows::new(mass, self.belief.shape());
         let mut plan = Plan::default();
         for (i, view) in input.uuvs.iter().enumerate() {
             let Some(view) = view else { continue };
@@ -283,9 +278,9 @@ struct Windows {
 }
 
 impl Windows {
-    fn new(mass: &[f64], n: [usize; 3]) -> Self {
+    fn new(mass: Vec<f64>, n: [usize; 3]) -> Self {
         let mut w = Windows {
-            mass: mass.to_vec(),
+            mass,
             n,
             table: Vec::new(),
         };
