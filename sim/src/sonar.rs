@@ -57,6 +57,8 @@ pub struct Viewpoint {
     to_body: Matrix3<f64>,
     position: Vec3,
     offset: Vec3,
+    /// (sin, cos) of θ_H and of θ_V, for [`Viewpoint::holds`].
+    edges: [(f64, f64); 2],
 }
 
 impl Viewpoint {
@@ -65,12 +67,35 @@ impl Viewpoint {
             to_body: j1(uuv.pose[3], uuv.pose[4]).transpose(),
             position: uuv.position(),
             offset: Vec3::new(cfg.offset, 0.0, 0.0),
+            edges: [cfg.half_azimuth.sin_cos(), cfg.half_elevation.sin_cos()],
         }
     }
 
     /// The vehicle's position (not the sonar origin, which is `offset` ahead).
     pub fn position(&self) -> Vec3 {
         self.position
+    }
+
+    /// Whether the ball of radius `margin` (≥ 0) about `target` lies wholly
+    /// inside the sector of `cfg` (the one this viewpoint was made with):
+    /// `in_sector_by(cfg, &self.polar(target), -margin)`
+    /// without the angles. A filter tests thousands of cells per report, and
+    /// for a sector no wider than a half-space each angle test is a distance
+    /// to the sector's boundary, h·sin(θ_H − |A|) ≥ margin and
+    /// r·sin(θ_V − |E|) ≥ margin, which the body-frame coordinates give.
+    pub fn holds(&self, cfg: &SonarConfig, target: &Vec3, margin: f64) -> bool {
+        let half = std::f64::consts::FRAC_PI_2;
+        if cfg.half_azimuth > half || cfg.half_elevation > half {
+            return in_sector_by(cfg, &self.polar(target), -margin);
+        }
+        let b = self.to_body * (target - self.position) - self.offset;
+        let [(sa, ca), (se, ce)] = self.edges;
+        if sa * b.x - ca * b.y.abs() < margin {
+            return false;
+        }
+        let r2 = b.norm_squared();
+        let reach = cfg.range - margin;
+        reach >= 0.0 && r2 <= reach * reach && se * b.x.hypot(b.y) - ce * b.z.abs() >= margin
     }
 
     /// [A, E, R] of `target` (see [`polar`]).
@@ -296,6 +321,28 @@ mod tests {
             if in_sector(&cfg, &[a, e, r]) {
                 prop_assert!(in_sector_by(&cfg, &[a, e, r], 2.0));
             }
+        }
+
+        /// The filter's angle-free test is the shrunk sector test, for the
+        /// paper's sector and for a narrow, tall one.
+        #[test]
+        fn holds_is_the_shrunk_sector_test(
+            a in -3.1f64..3.1, e in -1.5f64..1.5, r in 0.0f64..80.0,
+            theta in -0.8f64..0.8, psi in -7.0f64..7.0,
+            margin in 0.0f64..10.0, narrow in proptest::bool::ANY,
+        ) {
+            let mut cfg = SonarConfig { offset: 0.5, ..SonarConfig::default() };
+            if narrow {
+                cfg.half_azimuth = 0.3;
+                cfg.half_elevation = 1.4;
+            }
+            let uuv = UuvState { pose: [3.0, -2.0, -50.0, theta, psi], vel: [0.0; 5] };
+            let view = Viewpoint::new(&cfg, &uuv);
+            let p = view.point(&[a, e, r]);
+            prop_assert_eq!(
+                view.holds(&cfg, &p, margin),
+                in_sector_by(&cfg, &view.polar(&p), -margin)
+            );
         }
     }
 

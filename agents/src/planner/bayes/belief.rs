@@ -29,6 +29,7 @@ use hhma_sim::geom::Vec3;
 use hhma_sim::sonar::{in_sector_by, Reading, SonarConfig, Viewpoint};
 use hhma_sim::uuv::UuvState;
 use std::collections::BTreeSet;
+use std::ops::Range;
 
 /// At most this many states (cells × layers): the cell size follows, so a
 /// drifting target's layers cost resolution, not time.
@@ -191,14 +192,42 @@ impl Belief {
         true
     }
 
+    /// The states that may lie within `reach` of `from`, as runs of
+    /// consecutive indices: for a static target, the part of each row of
+    /// cells inside the ball (a report's sector touches a fraction of the
+    /// grid); for a drifting one, whose states move, every state.
+    fn near(&self, from: &Vec3, reach: f64) -> Vec<Range<usize>> {
+        if !self.is_static() {
+            return std::iter::once(0..self.weights.len()).collect();
+        }
+        let [nx, ny, nz] = self.n;
+        let index = |x: f64| ((x - self.lo.x) / self.cell.x).floor();
+        let mut rows = Vec::new();
+        for z in 0..nz {
+            for y in 0..ny {
+                let row = (z * ny + y) * nx;
+                let centre = self.centres[row];
+                let rest =
+                    reach * reach - (centre.y - from.y).powi(2) - (centre.z - from.z).powi(2);
+                if rest < 0.0 {
+                    continue;
+                }
+                let dx = rest.sqrt();
+                let x0 = index(from.x - dx).clamp(0.0, nx as f64) as usize;
+                let x1 = (index(from.x + dx) + 1.0).clamp(0.0, nx as f64) as usize;
+                if x0 < x1 {
+                    rows.push(row + x0..row + x1);
+                }
+            }
+        }
+        rows
+    }
+
     /// No detection: every state wholly inside the sector keeps [`P_MISS`].
     fn clearance(&mut self, view: &Viewpoint, t: f64, margin: f64, reach: f64) {
-        for s in 0..self.weights.len() {
+        for s in self.near(&view.position(), reach).into_iter().flatten() {
             let (p, _) = self.state_at(s, t);
-            if (p - view.position()).norm_squared() > reach * reach {
-                continue;
-            }
-            if in_sector_by(&self.sonar, &view.polar(&p), -margin) {
+            if view.holds(&self.sonar, &p, margin) {
                 self.weights[s] *= P_MISS;
             }
         }
@@ -207,7 +236,8 @@ impl Belief {
     /// A detection: the grown sector times the reading's likelihood.
     fn detection(&mut self, view: &Viewpoint, reading: &Reading, t: f64, margin: f64, reach: f64) {
         let mut best: f64 = 0.0;
-        for s in 0..self.weights.len() {
+        self.likelihood.iter_mut().for_each(|l| *l = 0.0);
+        for s in self.near(&view.position(), reach).into_iter().flatten() {
             let (p, _) = self.state_at(s, t);
             let l = if (p - view.position()).norm_squared() > reach * reach {
                 0.0

@@ -183,7 +183,8 @@ impl BayesPlanner {
             }
             w.sum(c, self.window) / (distance / self.speed + TRAVEL_BIAS_S)
         };
-        let best = (0..windows.cells())
+        let best = windows
+            .candidates()
             .map(|c| (c, score(c, windows)))
             .fold((0, f64::MIN), |a, b| if b.1 > a.1 { b } else { a });
         let (cell, waypoint) = match self.aims[i] {
@@ -288,35 +289,53 @@ impl Windows {
         w
     }
 
+    #[cfg(test)]
     fn cells(&self) -> usize {
         self.mass.len()
+    }
+
+    /// The cells a window may be centred on: every other one along each
+    /// axis. A window is several cells across, so centring it one cell
+    /// off changes little, and this scores an eighth of the grid.
+    fn candidates(&self) -> impl Iterator<Item = usize> + '_ {
+        let [nx, ny, nz] = self.n;
+        (0..nz).step_by(2).flat_map(move |z| {
+            (0..ny)
+                .step_by(2)
+                .flat_map(move |y| (0..nx).step_by(2).map(move |x| (z * ny + y) * nx + x))
+        })
     }
 
     fn at(&self, x: usize, y: usize, z: usize) -> usize {
         (z * (self.n[1] + 1) + y) * (self.n[0] + 1) + x
     }
 
+    /// Prefix sums along x, then y, then z: each pass runs over contiguous
+    /// memory, and the table is rebuilt once per claimed window.
     fn tabulate(&mut self) {
         let [nx, ny, nz] = self.n;
-        self.table = vec![0.0; (nx + 1) * (ny + 1) * (nz + 1)];
+        let (row, slab) = (nx + 1, (nx + 1) * (ny + 1));
+        let mut t = vec![0.0; slab * (nz + 1)];
+        for (r, cells) in self.mass.chunks_exact(nx).enumerate() {
+            let start = self.at(1, r % ny + 1, r / ny + 1);
+            let mut acc = 0.0;
+            for (x, m) in cells.iter().enumerate() {
+                acc += m;
+                t[start + x] = acc;
+            }
+        }
         for z in 1..=nz {
-            for y in 1..=ny {
-                for x in 1..=nx {
-                    let m = self.mass[((z - 1) * ny + (y - 1)) * nx + (x - 1)];
-                    let t = &self.table;
-                    let v = m
-                        + t[self.at(x - 1, y, z)]
-                        + t[self.at(x, y - 1, z)]
-                        + t[self.at(x, y, z - 1)]
-                        - t[self.at(x - 1, y - 1, z)]
-                        - t[self.at(x - 1, y, z - 1)]
-                        - t[self.at(x, y - 1, z - 1)]
-                        + t[self.at(x - 1, y - 1, z - 1)];
-                    let i = self.at(x, y, z);
-                    self.table[i] = v;
+            for y in 2..=ny {
+                let start = self.at(1, y, z);
+                for i in start..start + nx {
+                    t[i] += t[i - row];
                 }
             }
         }
+        for i in 2 * slab..t.len() {
+            t[i] += t[i - slab];
+        }
+        self.table = t;
     }
 
     /// The cell ranges [lo, hi) of the window of half-width `half` about `c`.
@@ -392,6 +411,38 @@ mod tests {
             estimate: [0.0; 4],
         };
         p.plan(&input).waypoints[i].clone()
+    }
+
+    /// Every window sum, before and after a claim, is the sum of its cells.
+    #[test]
+    fn window_sums_are_the_sums_of_their_cells() {
+        let n = [7, 5, 4];
+        let mass: Vec<f64> = (0..140).map(|i| ((i * 37) % 11) as f64 + 0.5).collect();
+        let mut w = Windows::new(mass, n);
+        let half = [2, 1, 1];
+        let brute = |w: &Windows, c: usize| {
+            let [(x0, x1), (y0, y1), (z0, z1)] = w.span(c, half);
+            let mut sum = 0.0;
+            for z in z0..z1 {
+                for y in y0..y1 {
+                    for x in x0..x1 {
+                        sum += w.mass[(z * n[1] + y) * n[0] + x];
+                    }
+                }
+            }
+            sum
+        };
+        for claim in [None, Some(38), Some(0)] {
+            if let Some(c) = claim {
+                w.claim(c, half);
+            }
+            for c in 0..w.cells() {
+                assert!(
+                    (w.sum(c, half) - brute(&w, c)).abs() < 1e-9,
+                    "cell {c} after {claim:?}"
+                );
+            }
+        }
     }
 
     /// A UUV above a detected target is not sent straight down through it
