@@ -3,10 +3,10 @@
 //! tick), and MTPs that go where the belief says a detection is likeliest.
 //!
 //! - *Search*, while the belief is wide: the UUVs claim, one after the other,
-//!   the window of the belief (about half a sonar range across) with the most
-//!   weight per second of travel to it ([`TRAVEL_BIAS_S`] added to every
-//!   travel time, so a far window with more weight can win over a near
-//!   one); a claimed window's weight is not counted again for the UUVs after
+//!   the window of the belief ([`WINDOW_S`] of travel either side of its
+//!   centre) with the most weight per second of travel to it, the turn
+//!   towards it included ([`TRAVEL_BIAS_S`] added to every travel time, so a
+//!   far window with more weight can win over a near one); a claimed window's weight is not counted again for the UUVs after
 //!   it. A UUV keeps its window until another is [`SWITCH_GAIN`] better, so
 //!   its MTP changes seldom — every change is frame time on a slow modem. It
 //!   is sent past its window's centre, so it crosses the window at speed with
@@ -29,9 +29,14 @@ use super::{Plan, PlanInput, Planner};
 use hhma_sim::config::Scenario;
 use hhma_sim::geom::Vec3;
 use hhma_sim::world::UUVS_PER_FORMATION;
+use std::f64::consts::{PI, TAU};
 
-/// A search window's half-width, in sonar ranges.
-const WINDOW_PER_RANGE: f64 = 0.4;
+/// A search window's half-width, in seconds of travel at full speed: 24 m
+/// at the paper's 2 m/s. On 200 episodes a window of 0.4 sonar ranges was
+/// best at 60 m; at 40 m, 0.55 and 0.6 ranges (22 and 24 m) beat 0.4 (66.1
+/// and 66.2 s against 70.9); at 80 m, 0.3 and 0.4 tied: the window is the
+/// ground a UUV commits to, not what its sonar sees.
+const WINDOW_S: f64 = 12.0;
 /// Seconds added to every travel time when windows are compared.
 const TRAVEL_BIAS_S: f64 = 10.0;
 /// How much better (score ratio) a new window must be before a UUV leaves
@@ -42,8 +47,10 @@ const SWITCH_GAIN: f64 = 1.3;
 /// would never be cleared; a UUV is kept moving, and a window it has come
 /// this close to is given up.
 const MIN_LEG: f64 = 0.5;
-/// How far past a search window's centre a UUV is sent, in sonar ranges.
-const SEARCH_OVERSHOOT: f64 = 0.3;
+/// How far past a search window's centre a UUV is sent, in sonar ranges
+/// (0.7 against 0.3: 48.95 against 49.14 s on 200 paper episodes, 69.1
+/// against 70.9 s with a 40 m sonar).
+const SEARCH_OVERSHOOT: f64 = 0.7;
 /// Pursue once the 90 % radius is below this many sonar ranges: as soon as
 /// a detection has narrowed the belief to a wedge along its bearing (0.25,
 /// 0.4, 0.6 and 0.8 gave 53.1, 49.9, 50.0 and 49.8 s on 200 paper episodes).
@@ -89,6 +96,11 @@ pub struct BayesPlanner {
     /// Where waypoints may lie: the formation's UUV box.
     bounds: (Vec3, Vec3),
     speed: f64,
+    /// The UUVs' fastest turn (rad/s): a window behind a UUV is further off
+    /// in time than its distance says (with the turn counted, 64.4 against
+    /// 66.2 s on 200 episodes with a 40 m sonar; 49.3 against 49.0 on the
+    /// paper's, within its noise).
+    yaw_rate: f64,
     dt: f64,
     range: f64,
     /// A search window's half-width, in cells per axis.
@@ -101,12 +113,13 @@ impl BayesPlanner {
     pub fn new(sc: &Scenario, f: usize) -> Self {
         let belief = Belief::new(sc, f);
         let cell = belief.cell();
-        let half = WINDOW_PER_RANGE * sc.sonar.range;
+        let half = WINDOW_S * sc.uuv.v_bound[0];
         BayesPlanner {
             window: std::array::from_fn(|k| (half / cell[k]).round() as usize),
             belief,
             bounds: sc.uuv_box(f),
             speed: sc.uuv.v_bound[0],
+            yaw_rate: sc.uuv.v_bound[4],
             dt: sc.mission.dt,
             range: sc.sonar.range,
             aims: [None; UUVS_PER_FORMATION],
@@ -174,14 +187,17 @@ impl BayesPlanner {
         approach.into_iter().chain([beyond]).collect()
     }
 
-    fn search(&mut self, i: usize, from: &Vec3, windows: &mut Windows) -> Vec3 {
+    fn search(&mut self, i: usize, from: &Vec3, heading: f64, windows: &mut Windows) -> Vec3 {
         let min_leg = MIN_LEG * self.range;
         let score = |c: usize, w: &Windows| {
             let distance = (self.belief.centre(c) - from).norm();
             if distance < min_leg {
                 return 0.0;
             }
-            w.sum(c, self.window) / (distance / self.speed + TRAVEL_BIAS_S)
+            let d = self.belief.centre(c) - from;
+            let turn = (d.y.atan2(d.x) - heading + PI).rem_euclid(TAU) - PI;
+            let time = distance / self.speed + turn.abs() / self.yaw_rate;
+            w.sum(c, self.window) / (time + TRAVEL_BIAS_S)
         };
         let best = windows
             .candidates()
@@ -228,7 +244,7 @@ impl Planner for BayesPlanner {
                 let heading = f64::from(view.report.pose[4]);
                 self.pursue(i, &from, heading, &mean, &velocity)
             } else {
-                vec![self.search(i, &from, &mut windows)]
+                vec![self.search(i, &from, f64::from(view.report.pose[4]), &mut windows)]
             };
             plan.waypoints[i] = path
                 .iter()
