@@ -43,6 +43,9 @@ enum Cmd {
     /// The human command centre: print the formation summaries the UAV relays
     /// and send an operator override (--override/--estimate, --mtp, --clear).
     Hcc(cmd::hcc::Args),
+    /// A MAVLink 2 ground station's view of a run over UDP: every vehicle a
+    /// system, a "go to" on a UUV an operator MTP (docs/mavlink.md).
+    Mavlink(cmd::mavlink::Args),
     /// Record a run from outside: every message on `hhma/<run>/**` to an MCAP
     /// file, as a second machine would (`--record` on run/episode records more).
     Record(cmd::record::Args),
@@ -71,6 +74,7 @@ fn main() -> ExitCode {
         Cmd::Run(a) => cmd::run::run(a),
         Cmd::Bench(a) => cmd::bench::run(a),
         Cmd::Hcc(a) => cmd::hcc::run(a),
+        Cmd::Mavlink(a) => cmd::mavlink::run(a),
         Cmd::Record(a) => cmd::record::run(a),
         Cmd::Replay(a) => cmd::replay::run(a),
         Cmd::Inspect(a) => cmd::inspect::run(a),

@@ -130,6 +130,30 @@ impl HccArgs {
     }
 }
 
+/// The payload an operator puts on `hcc/override` for `o`.
+pub fn override_payload(o: &Override) -> Vec<u8> {
+    wire::encode(&Envelope {
+        tick: 0,
+        // The operator is no vehicle: its messages name the UAV, its RF partner.
+        sender: VehicleId::Uav,
+        body: Body::Link(LinkMsg::Override(*o)),
+    })
+}
+
+/// The UAV's summary in a sample on `hcc/summary`; anything else is counted
+/// in `drops` and `None`.
+pub fn summary(run: &Run, drops: &mut DropLog, key: &str, payload: &[u8]) -> Option<HccSummary> {
+    let max = hhma_agents::check::MAX_FRAME_BYTES * 16;
+    let (_, env) = hhma_rehearsal::intake::open(run, drops, key, payload, max)?;
+    match env.body {
+        Body::Link(LinkMsg::Hcc(sum)) => Some(sum),
+        _ => {
+            drops.drop(Cause::Mismatch, key, "expected an HccSummary");
+            None
+        }
+    }
+}
+
 /// Whether `sum` shows override `o` in force (or, for a clear, lifted).
 pub fn acknowledges(sum: &HccSummary, o: &Override) -> bool {
     sum.formations
@@ -233,14 +257,8 @@ pub async fn run(args: HccArgs) -> Result<()> {
     let result = loop {
         if let Some(o) = &action {
             if matched && Instant::now() >= next_send {
-                let env = Envelope {
-                    tick: 0,
-                    // The HCC is no vehicle: its messages name the UAV, its RF partner.
-                    sender: VehicleId::Uav,
-                    body: Body::Link(LinkMsg::Override(*o)),
-                };
                 publisher
-                    .put(wire::encode(&env))
+                    .put(override_payload(o))
                     .await
                     .map_err(|e| anyhow::anyhow!("publishing on '{override_key}': {e}"))?;
                 sent = true;
@@ -274,14 +292,7 @@ pub async fn run(args: HccArgs) -> Result<()> {
             m = rx.recv() => {
                 drops.shed(tx.take_shed());
                 let Some(Incoming::Sample { key, payload, .. }) = m else { continue };
-                let max = hhma_agents::check::MAX_FRAME_BYTES * 16;
-                let Some((_, env)) = hhma_rehearsal::intake::open(&run, &mut drops, &key, &payload, max) else {
-                    continue;
-                };
-                let Body::Link(LinkMsg::Hcc(sum)) = env.body else {
-                    drops.drop(Cause::Mismatch, &key, "expected an HccSummary");
-                    continue;
-                };
+                let Some(sum) = summary(&run, &mut drops, &key, &payload) else { continue };
                 if let Some(o) = &action {
                     if sent && acknowledges(&sum, o) {
                         print(&sum, args.json)?;

@@ -28,6 +28,7 @@ pub mod exposure;
 pub mod floor;
 pub mod hcc;
 pub mod inbox;
+pub mod mavlink;
 pub mod policies;
 pub mod recorder;
 pub mod replay;

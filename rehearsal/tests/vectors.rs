@@ -92,7 +92,7 @@ fn vectors() -> Vec<Value> {
             0,
             UUV1,
             Body::UuvSensors(UuvSensors {
-                pose: [10.1, -20.2, -30.3, 0.05, 1.5707963267948966],
+                pose: [10.1, -20.2, -30.3, 0.05, std::f64::consts::FRAC_PI_2],
                 vel: [1.0, 0.0, -0.1, 0.0, 0.02],
                 kappa: [1.0, 101.25, 89.5, -80.0],
             }),
@@ -102,7 +102,7 @@ fn vectors() -> Vec<Value> {
             127,
             USV,
             Body::UsvSensors(UsvSensors {
-                pose: [0.0, -5.5, 3.141592653589793],
+                pose: [0.0, -5.5, std::f64::consts::PI],
                 vel: [2.0, 0.0, 0.0],
                 oracle_target: None,
             }),

@@ -202,13 +202,29 @@ impl GeoConfig {
     /// on a local tangent plane: metres per degree of the WGS 84 ellipsoid at
     /// the origin's latitude, exact to centimetres over a few kilometres.
     pub fn lat_lon(&self, p: [f64; 2]) -> [f64; 2] {
+        let [per_deg_lat, per_deg_lon] = self.metres_per_degree();
+        [
+            self.latitude + p[1] / per_deg_lat,
+            self.longitude + p[0] / per_deg_lon,
+        ]
+    }
+
+    /// The local point [m east, m north] of `lat_lon` (degrees): the inverse of
+    /// [`GeoConfig::lat_lon`], for positions a ground station sends.
+    pub fn local(&self, lat_lon: [f64; 2]) -> [f64; 2] {
+        let [per_deg_lat, per_deg_lon] = self.metres_per_degree();
+        [
+            (lat_lon[1] - self.longitude) * per_deg_lon,
+            (lat_lon[0] - self.latitude) * per_deg_lat,
+        ]
+    }
+
+    /// Metres per degree of latitude and of longitude at the origin.
+    fn metres_per_degree(&self) -> [f64; 2] {
         let phi = self.latitude.to_radians();
         let per_deg_lat = 111_132.92 - 559.82 * (2.0 * phi).cos() + 1.175 * (4.0 * phi).cos();
         let per_deg_lon = 111_412.84 * phi.cos() - 93.5 * (3.0 * phi).cos();
-        [
-            self.latitude + p[1] / per_deg_lat,
-            self.longitude + p[0] / per_deg_lon.max(1e-9),
-        ]
+        [per_deg_lat, per_deg_lon.max(1e-9)]
     }
 }
 
@@ -601,6 +617,21 @@ mod tests {
 
     fn parse(text: &str) -> Result<Scenario, ConfigError> {
         Scenario::from_toml(text, Path::new("x.toml"))
+    }
+
+    #[test]
+    fn local_undoes_lat_lon() {
+        let geo = GeoConfig::default();
+        for p in [[0.0, 0.0], [200.0, -150.5], [-3000.0, 4000.0]] {
+            let back = geo.local(geo.lat_lon(p));
+            assert!(
+                (back[0] - p[0]).abs() < 1e-6 && (back[1] - p[1]).abs() < 1e-6,
+                "{p:?} -> {back:?}"
+            );
+        }
+        // North is latitude, east is longitude.
+        let [lat, lon] = geo.lat_lon([0.0, 1000.0]);
+        assert!(lat > geo.latitude && lon == geo.longitude);
     }
 
     #[test]

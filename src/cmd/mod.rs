@@ -5,6 +5,7 @@ pub mod episode;
 pub mod eval;
 pub mod hcc;
 pub mod inspect;
+pub mod mavlink;
 pub mod policy;
 pub mod record;
 pub mod replay;

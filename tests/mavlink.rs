@@ -1,0 +1,129 @@
+//! `hhma mavlink` end to end (docs/mavlink.md): a real rehearsal over Zenoh
+//! (the sim and the five agents, real time), the gateway between it and a
+//! ground station over real UDP on loopback, and pymavlink as the ground
+//! station (tests/python/mavlink_gcs.py). Every vehicle shows as its own
+//! system with its MAVLink type and position; junk, an unknown system, a NaN
+//! and a point outside the region are counted and refused; a "go to" sends
+//! `f0/uuv1` to the point, and "continue" hands it back to its planner.
+
+mod common;
+#[path = "python/interpreter.rs"]
+mod interpreter;
+
+use common::nodes::{agents, free_endpoint, scenario_with, sim, spawn};
+use common::scratch;
+use hhma_sim::config::Scenario;
+use serde_json::{json, Value};
+use std::path::Path;
+use std::time::Duration;
+
+fn free_udp_port() -> u16 {
+    let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    s.local_addr().unwrap().port()
+}
+
+#[test]
+fn a_pymavlink_ground_station_sees_every_vehicle_and_sends_a_uuv_somewhere() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let Some(python) = interpreter::python(root) else {
+        println!("SKIPPED: no Python interpreter (.venv/bin/python or python3) to run tests/python/mavlink_gcs.py");
+        return;
+    };
+    let d = scratch("mavlink");
+    let cfg = scenario_with(
+        &d,
+        &[
+            ("mission.max_time", 4000.0),
+            ("mission.success_distance", 1e-9),
+        ],
+        |sc| sc.mission.motion = hhma_sim::config::Motion::Ideal,
+    );
+    let (run, ep) = ("mavlink", free_endpoint());
+    let sim = sim(
+        &cfg,
+        run,
+        &ep,
+        &[
+            "--clock",
+            "realtime",
+            "--speed",
+            "50",
+            "--status-every",
+            "1",
+        ],
+    );
+    let agents = agents(&cfg, run, &ep);
+    let port = free_udp_port().to_string();
+    let gcs = format!("127.0.0.1:{port}");
+    let gateway = spawn(
+        env!("CARGO_BIN_EXE_hhma"),
+        &[
+            "mavlink",
+            "--connect",
+            &ep,
+            "--run",
+            run,
+            "--config",
+            &cfg,
+            "--udp",
+            &gcs,
+        ],
+    );
+    let ready = gateway.next_json(Duration::from_secs(60));
+    assert_eq!(ready["mavlink"]["gcs"], gcs.as_str(), "{ready}");
+
+    let sc = Scenario::from_file(Path::new(&cfg)).unwrap();
+    let point = [20.0, 20.0, -30.0];
+    let [lat, lon] = sc.geo.lat_lon([point[0], point[1]]);
+    let args = [
+        port,
+        "3".into(),
+        lat.to_string(),
+        lon.to_string(),
+        point[2].to_string(),
+    ];
+    let out = interpreter::run_script(&python, root, "mavlink_gcs.py", &args);
+    let seen: Value = serde_json::from_str(out.lines().last().expect("one line")).unwrap();
+    println!("the ground station saw {seen}");
+
+    // uav: quadrotor (2), f0/usv: surface boat (11), f0/uuv1..3: submarine (12).
+    assert_eq!(
+        seen["heartbeats"],
+        json!({"1": 2, "2": 11, "3": 12, "4": 12, "5": 12}),
+        "{seen}"
+    );
+    // The summaries carry the USV's and the UUVs' positions, not the UAV's.
+    assert_eq!(seen["positions"], json!([2, 3, 4, 5]), "{seen}");
+    assert_eq!(seen["attitudes"], json!([2, 3, 4, 5]), "{seen}");
+    // MAV_RESULT_DENIED (2) for a NaN and for a point outside the region,
+    // MAV_RESULT_ACCEPTED (0) for the go-to and the resume.
+    assert_eq!(seen["refused"], json!({"nan": 2, "outside": 2}), "{seen}");
+    assert_eq!(seen["go_to"], 0, "{seen}");
+    assert_eq!(seen["resume"], 0, "{seen}");
+    let (start, end) = (
+        seen["distance"]["start"].as_f64().unwrap(),
+        seen["distance"]["end"].as_f64().unwrap(),
+    );
+    assert!(
+        start > 5.0 && end < 1.0,
+        "uuv1 went from {start} m to {end} m of the point"
+    );
+
+    let (status, report) = gateway.stop();
+    assert!(status.success(), "{status}");
+    let report = &report.expect("the gateway's report")["report"];
+    let dropped = &report["dropped"];
+    assert!(dropped["undecodable"].as_u64().unwrap() >= 1, "{report}");
+    assert!(
+        dropped["not_in_scenario"].as_u64().unwrap() >= 1,
+        "{report}"
+    );
+    assert!(dropped["bad_value"].as_u64().unwrap() >= 2, "{report}");
+    assert!(report["relayed"].as_u64().unwrap() >= 2, "{report}");
+    for node in agents {
+        let (status, _) = node.stop();
+        assert!(status.success(), "{status}");
+    }
+    // Mid-episode: the sim would report itself interrupted; it is killed.
+    drop(sim);
+}
