@@ -419,3 +419,189 @@ fn telemetry(sc: &Scenario, t: &Track) -> [MavMessage; 2] {
         }),
     ]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ::mavlink::dialects::common::{COMMAND_INT_DATA, COMMAND_LONG_DATA};
+    use hhma_links::msg::FormationSummary;
+
+    const UUV1: u8 = 3;
+
+    fn sum(tick: u64, uuv1: [f32; 3], overridden: bool) -> HccSummary {
+        HccSummary {
+            tick,
+            formations: vec![FormationSummary {
+                formation: 0,
+                tick,
+                usv: [100.0, 100.0],
+                estimate: [100.0, 100.0, -100.0, 50.0],
+                uuvs: vec![uuv1, [50.0, 50.0, -50.0], [60.0, 60.0, -60.0]],
+                detections: Vec::new(),
+                overridden,
+            }],
+        }
+    }
+
+    fn decode(frames: &[Vec<u8>]) -> Vec<(u32, MavMessage)> {
+        frames
+            .iter()
+            .map(|f| {
+                let (h, m) = MavlinkReader::new(&f[..])
+                    .read_any_message::<MavMessage>()
+                    .unwrap();
+                (h.system_id, m)
+            })
+            .collect()
+    }
+
+    fn from_gcs(msg: &MavMessage) -> Vec<u8> {
+        let header = MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 0,
+        };
+        let mut out = Vec::new();
+        ::mavlink::write_v2_msg(&mut out, header, msg).unwrap();
+        out
+    }
+
+    fn reposition(target: u8, lat_lon: [f64; 2], alt: f32) -> MavMessage {
+        MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+            target_system: target,
+            target_component: 1,
+            command: MavCmd::MAV_CMD_DO_REPOSITION,
+            frame: MavFrame::MAV_FRAME_GLOBAL,
+            x: (lat_lon[0] * 1e7).round() as i32,
+            y: (lat_lon[1] * 1e7).round() as i32,
+            z: alt,
+            ..Default::default()
+        })
+    }
+
+    /// The result of the one COMMAND_ACK `gw` answers `msg` with.
+    fn ack(gw: &mut Gateway, msg: &MavMessage) -> Option<MavResult> {
+        let replies = decode(&gw.datagram(&from_gcs(msg)));
+        assert!(replies.len() <= 1, "{replies:?}");
+        replies
+            .into_iter()
+            .map(|(_, m)| match m {
+                MavMessage::COMMAND_ACK(a) => a.result,
+                other => panic!("{other:?}"),
+            })
+            .next()
+    }
+
+    #[test]
+    fn positions_are_ned_in_the_geo_frame() {
+        let sc = Scenario::default();
+        let mut gw = Gateway::new(sc.clone()).unwrap();
+        assert!(gw.telemetry().is_empty(), "no summary yet, no position");
+        gw.summary(&sum(10, [20.0, 30.0, -40.0], false));
+        gw.telemetry();
+        // One tick later uuv1 has gone 1 m east and 0.5 m up.
+        gw.summary(&sum(11, [21.0, 30.0, -39.5], false));
+        let out = decode(&gw.telemetry());
+        let [lat, lon] = sc.geo.lat_lon([21.0, 30.0]);
+        let pos = out.iter().find_map(|(id, m)| match m {
+            MavMessage::GLOBAL_POSITION_INT(p) if *id == u32::from(UUV1) => Some(p.clone()),
+            _ => None,
+        });
+        let pos = pos.expect("uuv1's position");
+        assert_eq!(
+            (pos.lat, pos.lon),
+            ((lat * 1e7).round() as i32, (lon * 1e7).round() as i32)
+        );
+        assert_eq!((pos.alt, pos.relative_alt), (-39_500, -39_500));
+        // North 0, east 1 m/s, down -0.5 m/s; heading east.
+        assert_eq!((pos.vx, pos.vy, pos.vz), (0, 100, -50));
+        assert_eq!(pos.hdg, 9_000);
+        assert_eq!(pos.time_boot_ms, 11_000);
+        let att = out.iter().find_map(|(id, m)| match m {
+            MavMessage::ATTITUDE(a) if *id == u32::from(UUV1) => Some(a.clone()),
+            _ => None,
+        });
+        let att = att.expect("uuv1's attitude");
+        assert!(
+            (att.yaw - std::f32::consts::FRAC_PI_2).abs() < 1e-6,
+            "{att:?}"
+        );
+        assert!((att.pitch - 0.5f32.atan2(1.0)).abs() < 1e-6, "{att:?}");
+        // The USV and the other UUVs stood still: their course stays north.
+        assert_eq!(out.len(), 8, "{out:?}");
+        assert!(gw.telemetry().is_empty(), "nothing new");
+    }
+
+    #[test]
+    fn a_go_to_is_an_operator_mtp_until_a_summary_shows_it() {
+        let sc = Scenario::default();
+        let mut gw = Gateway::new(sc.clone()).unwrap();
+        gw.summary(&sum(5, [0.0, 0.0, -10.0], false));
+        let target = sc.geo.lat_lon([20.0, 30.0]);
+        assert_eq!(
+            ack(&mut gw, &reposition(UUV1, target, -40.0)),
+            Some(MavResult::MAV_RESULT_ACCEPTED)
+        );
+        let relayed = gw.take_relay();
+        let [o] = relayed[..] else {
+            panic!("{relayed:?}")
+        };
+        let OverrideAction::Mtp { uuv, point } = o.action else {
+            panic!("{o:?}")
+        };
+        assert_eq!((o.formation, uuv), (0, VehicleId::Uuv { f: 0, i: 1 }));
+        for (got, want) in point.iter().zip([20.0, 30.0, -40.0]) {
+            assert!((got - want).abs() < 0.02, "{point:?}");
+        }
+        // The next summary cannot show it yet; the one two UAV ticks on does.
+        gw.summary(&sum(6, [0.0, 0.0, -10.0], true));
+        assert_eq!(gw.unacknowledged(), vec![o]);
+        gw.summary(&sum(7, [1.0, 0.0, -10.0], true));
+        assert!(gw.unacknowledged().is_empty());
+        let resume = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            target_system: UUV1,
+            command: MavCmd::MAV_CMD_DO_PAUSE_CONTINUE,
+            param1: 1.0,
+            ..Default::default()
+        });
+        assert_eq!(ack(&mut gw, &resume), Some(MavResult::MAV_RESULT_ACCEPTED));
+        assert_eq!(gw.take_relay()[0].action, OverrideAction::Clear);
+    }
+
+    #[test]
+    fn bad_ground_station_input_is_counted_and_refused() {
+        let sc = Scenario::default();
+        let mut gw = Gateway::new(sc.clone()).unwrap();
+        let inside = sc.geo.lat_lon([20.0, 30.0]);
+        assert!(gw.datagram(b"\xfd\x09junk").is_empty());
+        let mut cut = from_gcs(&reposition(UUV1, inside, -40.0));
+        cut.truncate(cut.len() - 3);
+        assert!(gw.datagram(&cut).is_empty());
+        assert_eq!(gw.log().counts().undecodable, 2);
+        // A system that is no vehicle of the run (f1/uuv1 of a one-formation
+        // run, or 200): not answered, counted.
+        assert_eq!(ack(&mut gw, &reposition(7, inside, -40.0)), None);
+        assert_eq!(ack(&mut gw, &reposition(200, inside, -40.0)), None);
+        assert_eq!(gw.log().counts().not_in_scenario, 2);
+        let denied = Some(MavResult::MAV_RESULT_DENIED);
+        assert_eq!(ack(&mut gw, &reposition(UUV1, inside, f32::NAN)), denied);
+        assert_eq!(
+            ack(&mut gw, &reposition(UUV1, inside, 10.0)),
+            denied,
+            "above the sea"
+        );
+        let far = sc.geo.lat_lon([20.0, 5_000.0]);
+        assert_eq!(ack(&mut gw, &reposition(UUV1, far, -40.0)), denied);
+        assert_eq!(gw.log().counts().bad_value, 3);
+        // The USV takes no go-to; a command the gateway does not know is unsupported.
+        let unsupported = Some(MavResult::MAV_RESULT_UNSUPPORTED);
+        assert_eq!(ack(&mut gw, &reposition(2, inside, 0.0)), unsupported);
+        let takeoff = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            target_system: UUV1,
+            command: MavCmd::MAV_CMD_NAV_TAKEOFF,
+            ..Default::default()
+        });
+        assert_eq!(ack(&mut gw, &takeoff), unsupported);
+        assert!(gw.take_relay().is_empty() && gw.unacknowledged().is_empty());
+    }
+}

@@ -69,7 +69,7 @@ mod tests {
                 assert!(seen.insert(id), "{v}: system {id} twice");
             }
         }
-        assert_eq!(system_id(VehicleId::Usv { f: 63 }), None);
+        assert_eq!(system_id(VehicleId::Uuv { f: 63, i: 1 }), None);
         assert_eq!(system_id(VehicleId::Uuv { f: 0, i: 4 }), None);
         assert_eq!(system_id(VehicleId::Uuv { f: 0, i: 1 }), Some(3));
         assert_eq!(vehicle(0), None);
