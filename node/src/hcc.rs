@@ -130,6 +130,24 @@ impl HccArgs {
     }
 }
 
+/// An operator's two keys: the UAV's summaries (`hcc/summary`) into `inbox`,
+/// and the publisher of overrides (`hcc/override`, lossless: an override must
+/// not be dropped on the way to the UAV).
+pub async fn operator_keys(
+    session: &zenoh::Session,
+    run: &Run,
+    inbox: inbox::Inbox,
+) -> Result<(inbox::Subscription, zenoh::pubsub::Publisher<'static>)> {
+    let sub = inbox::subscribe(session, &Key::HccSummary.to_keyexpr(run), inbox).await?;
+    let key = Key::HccOverride.to_keyexpr(run);
+    let publisher = session
+        .declare_publisher(key.clone())
+        .congestion_control(CongestionControl::Block)
+        .await
+        .map_err(|e| anyhow::anyhow!("declaring a publisher on '{key}': {e}"))?;
+    Ok((sub, publisher))
+}
+
 /// The payload an operator puts on `hcc/override` for `o`.
 pub fn override_payload(o: &Override) -> Vec<u8> {
     wire::encode(&Envelope {
@@ -230,14 +248,9 @@ pub async fn run(args: HccArgs) -> Result<()> {
         ),
     };
     let (tx, mut rx) = inbox::Inbox::new();
+    let (_sub, publisher) = operator_keys(&session, &run, tx.clone()).await?;
     let summary_key = Key::HccSummary.to_keyexpr(&run);
-    let _sub = inbox::subscribe(&session, &summary_key, tx.clone()).await?;
     let override_key = Key::HccOverride.to_keyexpr(&run);
-    let publisher = session
-        .declare_publisher(override_key.clone())
-        .congestion_control(CongestionControl::Block)
-        .await
-        .map_err(|e| anyhow::anyhow!("declaring a publisher on '{override_key}': {e}"))?;
     // The UAV agent's subscription, seen through the router: an override sent
     // before it exists would be lost.
     let matching = publisher

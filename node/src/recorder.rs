@@ -10,37 +10,31 @@
 //! through the sim's router, best effort: the last tick's may be missing.
 
 use crate::inbox::{self, Incoming};
-use crate::session::{self, ZenohArgs};
+use crate::session::{self, RunArgs};
 use crate::signal;
 use crate::usage;
 use anyhow::Result;
-use hhma_links::{wire, Key, Run};
+use hhma_links::{wire, Key};
 use hhma_record::{Recorder, RunInfo};
-use hhma_sim::config::Scenario;
 use std::path::PathBuf;
 use zenoh::config::WhatAmI;
 
 #[derive(Debug, clap::Args)]
 pub struct RecordArgs {
-    #[arg(long, default_value = "hhma")]
-    pub run: String,
+    // The run; its scenario's dt stamps the messages, its `[geo]` goes in
+    // the file's metadata.
     #[command(flatten)]
-    pub zenoh: ZenohArgs,
-    /// The run's scenario: its dt stamps the messages, its `[geo]` goes in
-    /// the file's metadata.
-    #[arg(long, default_value = "configs/paper.toml")]
-    pub config: PathBuf,
+    pub target: RunArgs,
     /// The MCAP file to write (replaced).
     #[arg(long, value_name = "FILE.mcap")]
     pub out: PathBuf,
 }
 
 pub async fn run(args: RecordArgs) -> Result<()> {
-    let sc = Scenario::from_file(&args.config).map_err(usage)?;
-    let run = Run::new(args.run.clone()).map_err(usage)?;
+    let (run, sc) = args.target.resolve()?;
     let recorder = Recorder::create(&args.out, &RunInfo::scenario(&sc)).map_err(usage)?;
     let mut stop = signal::stop_on_signals()?;
-    let cfg = session::config(&args.zenoh, WhatAmI::Client, None)?;
+    let cfg = session::config(&args.target.zenoh, WhatAmI::Client, None)?;
     let session = tokio::select! {
         s = session::open(cfg, "hhma record") => s?,
         _ = signal::stopped(&mut stop) => return finish(recorder, &args, 0),

@@ -26,6 +26,30 @@ pub struct ZenohArgs {
     pub zenoh_config: Option<PathBuf>,
 }
 
+/// The run an observer joins (`hhma record`, `hhma mavlink`): its name, the
+/// session to it and its scenario file.
+#[derive(Clone, Debug, clap::Args)]
+pub struct RunArgs {
+    /// Run name (the sim's `--run`).
+    #[arg(long, default_value = "hhma")]
+    pub run: String,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+    /// The run's scenario (the sim's `--config`): its dt, vehicles, regions
+    /// and `[geo]` origin.
+    #[arg(long, default_value = "configs/paper.toml")]
+    pub config: std::path::PathBuf,
+}
+
+impl RunArgs {
+    /// The run's key prefix and its scenario, both checked (usage errors).
+    pub fn resolve(&self) -> Result<(hhma_links::Run, hhma_sim::config::Scenario)> {
+        let sc = hhma_sim::config::Scenario::from_file(&self.config).map_err(usage)?;
+        let run = hhma_links::Run::new(self.run.clone()).map_err(usage)?;
+        Ok((run, sc))
+    }
+}
+
 fn insert(cfg: &mut Config, key: &str, value: &str) -> Result<()> {
     cfg.insert_json5(key, value)
         .map_err(|e| anyhow::anyhow!("zenoh config key '{key}' = {value}: {e}"))

@@ -11,22 +11,18 @@
 pub mod gateway;
 pub mod systems;
 
-use crate::hcc::{override_payload, summary};
+use crate::hcc::{operator_keys, override_payload, summary};
 use crate::inbox::{self, Incoming};
-use crate::session::{self, ZenohArgs};
+use crate::session::{self, RunArgs};
 use crate::signal;
 use crate::usage;
 use anyhow::Result;
 use gateway::Gateway;
-use hhma_links::{Key, Run};
-use hhma_sim::config::Scenario;
 use std::io::ErrorKind;
 use std::net::SocketAddr;
-use std::path::PathBuf;
 use std::time::Duration;
 use tokio::net::UdpSocket;
 use zenoh::config::WhatAmI;
-use zenoh::qos::CongestionControl;
 
 /// How often every vehicle's HEARTBEAT goes out, and an unacknowledged
 /// override again.
@@ -35,14 +31,8 @@ const EVERY_SECOND: Duration = Duration::from_secs(1);
 /// `hhma mavlink` flags.
 #[derive(Debug, clap::Args)]
 pub struct MavlinkArgs {
-    /// Run name (the sim's `--run`).
-    #[arg(long, default_value = "hhma")]
-    pub run: String,
     #[command(flatten)]
-    pub zenoh: ZenohArgs,
-    /// The run's scenario file (its vehicles, regions and `[geo]` origin).
-    #[arg(long, default_value = "configs/paper.toml")]
-    pub config: PathBuf,
+    pub target: RunArgs,
     /// Where the ground station listens (QGroundControl's and MAVSDK's default
     /// is 127.0.0.1:14550).
     #[arg(long, value_name = "IP:PORT", default_value = "127.0.0.1:14550")]
@@ -97,8 +87,7 @@ async fn put(
 
 /// Runs the gateway until SIGINT/SIGTERM.
 pub async fn run(args: MavlinkArgs) -> Result<()> {
-    let sc = Scenario::from_file(&args.config).map_err(usage)?;
-    let run = Run::new(args.run.clone()).map_err(usage)?;
+    let (run, sc) = args.target.resolve()?;
     let gcs = socket_addr("--udp", &args.udp)?;
     let bind = match &args.bind {
         Some(b) => socket_addr("--bind", b)?,
@@ -119,19 +108,13 @@ pub async fn run(args: MavlinkArgs) -> Result<()> {
         .await
         .map_err(|e| anyhow::anyhow!("UDP {gcs}: {e}"))?;
     let mut stop = signal::stop_on_signals()?;
-    let cfg = session::config(&args.zenoh, WhatAmI::Client, None)?;
+    let cfg = session::config(&args.target.zenoh, WhatAmI::Client, None)?;
     let session = tokio::select! {
         s = session::open(cfg, "hhma mavlink") => s?,
         _ = signal::stopped(&mut stop) => return Ok(()),
     };
     let (tx, mut rx) = inbox::Inbox::new();
-    let _sub = inbox::subscribe(&session, &Key::HccSummary.to_keyexpr(&run), tx.clone()).await?;
-    let override_key = Key::HccOverride.to_keyexpr(&run);
-    let publisher = session
-        .declare_publisher(override_key.clone())
-        .congestion_control(CongestionControl::Block)
-        .await
-        .map_err(|e| anyhow::anyhow!("declaring a publisher on '{override_key}': {e}"))?;
+    let (_sub, publisher) = operator_keys(&session, &run, tx.clone()).await?;
     println!(
         "{}",
         serde_json::json!({"mavlink": {"udp": socket.local_addr()?.to_string(), "gcs": gcs.to_string()}})
