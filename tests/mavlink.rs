@@ -127,3 +127,20 @@ fn a_pymavlink_ground_station_sees_every_vehicle_and_sends_a_uuv_somewhere() {
     // Mid-episode: the sim would report itself interrupted; it is killed.
     drop(sim);
 }
+
+/// Bad flags are a usage error (exit 2, one line naming the flag), before
+/// any session or socket.
+#[test]
+fn bad_gateway_flags_are_refused_naming_the_flag() {
+    for (args, flag) in [
+        (&["mavlink", "--udp", "localhost"][..], "--udp localhost"),
+        (&["mavlink", "--bind", "1.2.3"], "--bind 1.2.3"),
+        (&["mavlink", "--every=-1"], "--every -1"),
+        (&["mavlink", "--config", "no/such.toml"], "no/such.toml"),
+    ] {
+        let out = common::hhma(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(flag), "{args:?}: {err}");
+    }
+}

@@ -135,7 +135,12 @@ impl Gateway {
     /// Takes the UAV's summary of every formation: the USVs' and UUVs' new
     /// positions, and which relayed overrides it shows in force.
     pub fn summary(&mut self, sum: &HccSummary) {
-        self.last_tick = self.last_tick.max(sum.tick);
+        if sum.tick < self.last_tick {
+            // A new episode: its computers start fresh, and an override of
+            // the last one must not be imposed on them by a resend.
+            self.pending.clear();
+        }
+        self.last_tick = sum.tick;
         let dt = self.sc.mission.dt;
         for f in &sum.formations {
             let usv = [f64::from(f.usv[0]), f64::from(f.usv[1]), 0.0];
@@ -566,6 +571,10 @@ mod tests {
         });
         assert_eq!(ack(&mut gw, &resume), Some(MavResult::MAV_RESULT_ACCEPTED));
         assert_eq!(gw.take_relay()[0].action, OverrideAction::Clear);
+        assert_eq!(gw.unacknowledged().len(), 1);
+        // A new episode (its ticks start again) forgets what is unacknowledged.
+        gw.summary(&sum(1, [0.0, 0.0, -10.0], false));
+        assert!(gw.unacknowledged().is_empty());
     }
 
     #[test]
