@@ -14,6 +14,8 @@ import os
 import sys
 import time
 
+from geo import metres
+
 os.environ["MAVLINK20"] = "1"
 try:
     from pymavlink import mavutil
@@ -22,13 +24,6 @@ except ImportError as e:
     sys.exit(3)
 
 TIMEOUT = 60.0
-
-
-def metres(a, b):
-    """Distance between two (lat, lon, alt) points, flat Earth (fine over a few km)."""
-    north = (a[0] - b[0]) * 111_132.0
-    east = (a[1] - b[1]) * 111_320.0 * math.cos(math.radians(a[0]))
-    return math.sqrt(north ** 2 + east ** 2 + (a[2] - b[2]) ** 2)
 
 
 class Gcs:
