@@ -36,7 +36,8 @@ struct Rehearsal {
 }
 
 impl Rehearsal {
-    fn start(name: &str) -> Self {
+    /// The rehearsal of run `name`, the gateway with `extra` flags.
+    fn start(name: &str, extra: &[&str]) -> Self {
         let d = scratch(name);
         let cfg = scenario_with(
             &d,
@@ -66,16 +67,20 @@ impl Rehearsal {
         let gateway = spawn(
             env!("CARGO_BIN_EXE_hhma"),
             &[
-                "mavlink",
-                "--connect",
-                &ep,
-                "--run",
-                name,
-                "--config",
-                &cfg,
-                "--udp",
-                &gcs,
-            ],
+                &[
+                    "mavlink",
+                    "--connect",
+                    &ep,
+                    "--run",
+                    name,
+                    "--config",
+                    &cfg,
+                    "--udp",
+                    &gcs,
+                ][..],
+                extra,
+            ]
+            .concat(),
         );
         let ready = gateway.next_json(Duration::from_secs(60));
         assert_eq!(ready["mavlink"]["gcs"], gcs.as_str(), "{ready}");
@@ -94,14 +99,15 @@ impl Rehearsal {
 
     /// What `script` printed, run as a ground station of `f0/uuv1` (system 3)
     /// and the go-to point.
-    fn ground_station(&self, python: &Path, script: &str) -> Value {
-        let args = [
+    fn ground_station(&self, python: &Path, script: &str, extra: &[&str]) -> Value {
+        let mut args = vec![
             self.port.clone(),
             "3".into(),
             self.lat_lon[0].to_string(),
             self.lat_lon[1].to_string(),
             self.point[2].to_string(),
         ];
+        args.extend(extra.iter().map(|a| a.to_string()));
         let out = interpreter::run_script(python, root(), script, &args);
         let seen: Value = serde_json::from_str(out.lines().last().expect("one line")).unwrap();
         println!("{script} saw {seen}");
@@ -149,8 +155,8 @@ fn arrived(distance: &Value) {
 #[test]
 fn a_pymavlink_ground_station_sees_every_vehicle_and_sends_a_uuv_somewhere() {
     let Some(python) = python() else { return };
-    let run = Rehearsal::start("mavlink");
-    let seen = run.ground_station(&python, "mavlink_gcs.py");
+    let run = Rehearsal::start("mavlink", &[]);
+    let seen = run.ground_station(&python, "mavlink_gcs.py", &[]);
     // uav: quadrotor (2), f0/usv: surface boat (11), f0/uuv1..3: submarine (12).
     assert_eq!(
         seen["heartbeats"],
@@ -183,8 +189,8 @@ fn a_pymavlink_ground_station_sees_every_vehicle_and_sends_a_uuv_somewhere() {
 #[test]
 fn a_mavsdk_ground_station_reads_a_uuv_and_sends_it_somewhere() {
     let Some(python) = python() else { return };
-    let run = Rehearsal::start("mavsdk");
-    let seen = run.ground_station(&python, "mavsdk_gcs.py");
+    let run = Rehearsal::start("mavsdk", &[]);
+    let seen = run.ground_station(&python, "mavsdk_gcs.py", &[]);
     // MAVSDK has no surface-boat vehicle kind: it calls MAV_TYPE_SURFACE_BOAT generic.
     assert_eq!(
         seen["systems"],
@@ -198,6 +204,27 @@ fn a_mavsdk_ground_station_reads_a_uuv_and_sends_it_somewhere() {
     assert_eq!(report["dropped"]["undecodable"], 0, "{report}");
 }
 
+/// With `--signing-key`, pymavlink's unsigned go-to goes unanswered and is
+/// counted; signed with the key (pymavlink's `setup_signing`), everything
+/// works as without.
+#[test]
+fn with_signing_only_signed_commands_are_obeyed() {
+    let Some(python) = python() else { return };
+    let key = "5a".repeat(32);
+    let file = scratch("signing-key").join("mavlink.key");
+    std::fs::write(&file, &key).unwrap();
+    let run = Rehearsal::start("signing", &["--signing-key", file.to_str().unwrap()]);
+    let seen = run.ground_station(&python, "mavlink_gcs.py", &[&key]);
+    assert_eq!(seen["unsigned_acks"], json!([]), "{seen}");
+    assert_eq!(seen["go_to"], 0, "{seen}");
+    arrived(&seen["distance"]);
+    let report = run.stop();
+    assert!(
+        report["dropped"]["unbound"].as_u64().unwrap() >= 1,
+        "{report}"
+    );
+}
+
 /// Bad flags are a usage error (exit 2, one line naming the flag), before
 /// any session or socket.
 #[test]
@@ -207,6 +234,7 @@ fn bad_gateway_flags_are_refused_naming_the_flag() {
         (&["mavlink", "--bind", "1.2.3"], "--bind 1.2.3"),
         (&["mavlink", "--every=-1"], "--every -1"),
         (&["mavlink", "--config", "no/such.toml"], "no/such.toml"),
+        (&["mavlink", "--signing-key", "no/such.key"], "no/such.key"),
     ] {
         let out = common::hhma(args);
         let err = String::from_utf8_lossy(&out.stderr);

@@ -3,7 +3,10 @@
 bad input, then a "go to" for one UUV and watches it get there, then hands the
 formation back to its planner. Prints one JSON line of what it saw.
 
-    mavlink_gcs.py PORT UUV_SYSID LAT LON ALT
+    mavlink_gcs.py PORT UUV_SYSID LAT LON ALT [KEY_HEX]
+
+With KEY_HEX (the gateway's --signing-key) it first sends the go-to unsigned,
+which must go unanswered, then signs everything with the key.
 
 Exit code 3 when pymavlink is missing (scripts/setup-python.sh installs it).
 """
@@ -54,6 +57,12 @@ class Gcs:
             elif kind == "COMMAND_ACK":
                 self.acks.append((sysid, m.command, m.result))
 
+    def listen(self, seconds):
+        """Reads messages for `seconds`; the acknowledgements heard meanwhile."""
+        start, end = len(self.acks), time.monotonic() + seconds
+        self.pump(lambda: time.monotonic() > end, timeout=seconds + 1)
+        return self.acks[start:]
+
     def ack(self, sysid, command):
         """The result of the next acknowledgement of `command` from `sysid`."""
         start = len(self.acks)
@@ -85,6 +94,11 @@ def main():
         "positions": sorted(gcs.positions),
         "attitudes": sorted(gcs.attitudes),
     }
+
+    if len(sys.argv) > 6:
+        gcs.reposition(uuv, *target)
+        seen["unsigned_acks"] = gcs.listen(2.0)
+        gcs.conn.setup_signing(bytes.fromhex(sys.argv[6]), sign_outgoing=True)
 
     # Bad input: junk bytes, a system that is no vehicle, NaN, out of the region.
     gcs.conn.write(b"\xfd\x09\x00\x00 not a MAVLink frame")

@@ -12,7 +12,7 @@ use ::mavlink::dialects::common::{
     HEARTBEAT_DATA,
 };
 use ::mavlink::error::MessageReadError;
-use ::mavlink::{MavHeader, MavlinkReader};
+use ::mavlink::{MavHeader, MavlinkReader, SigningConfig, SigningData};
 use hhma_agents::check;
 use hhma_links::msg::{HccSummary, Override, OverrideAction};
 use hhma_links::VehicleId;
@@ -69,6 +69,41 @@ pub struct Gateway {
     relay: Vec<Override>,
     last_tick: u64,
     drops: DropLog,
+    /// MAVLink 2 signing: every frame out signed, only frames signed with
+    /// the same key taken in.
+    signing: Option<SigningData>,
+}
+
+/// A MAVLink 2 signing key file that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum KeyError {
+    #[error("{file}: cannot read the signing key: {source}")]
+    Read {
+        file: String,
+        source: std::io::Error,
+    },
+    #[error("{file}: expected 64 hex digits (a 32-byte MAVLink 2 signing key)")]
+    Malformed { file: String },
+}
+
+/// The 32-byte secret key in `file`: 64 hex digits, surrounding whitespace
+/// ignored (pymavlink's and MAVProxy's `setup_signing` take the same bytes).
+pub fn signing_key(file: &std::path::Path) -> Result<[u8; 32], KeyError> {
+    let name = file.display().to_string();
+    let text = std::fs::read_to_string(file).map_err(|source| KeyError::Read {
+        file: name.clone(),
+        source,
+    })?;
+    let hex = text.trim();
+    let malformed = || KeyError::Malformed { file: name.clone() };
+    if hex.len() != 64 || !hex.is_ascii() {
+        return Err(malformed());
+    }
+    let mut key = [0u8; 32];
+    for (k, byte) in key.iter_mut().enumerate() {
+        *byte = u8::from_str_radix(&hex[2 * k..2 * k + 2], 16).map_err(|_| malformed())?;
+    }
+    Ok(key)
 }
 
 impl Gateway {
@@ -76,7 +111,7 @@ impl Gateway {
     ///
     /// # Errors
     /// A vehicle has no MAVLink system id (more than 63 formations).
-    pub fn new(sc: Scenario) -> Result<Self, String> {
+    pub fn new(sc: Scenario, key: Option<[u8; 32]>) -> Result<Self, String> {
         let mut systems = BTreeMap::new();
         for v in crate::acl::vehicles(&sc) {
             let id = systems::system_id(v)
@@ -98,6 +133,7 @@ impl Gateway {
             relay: Vec::new(),
             last_tick: 0,
             drops: DropLog::new("hhma mavlink"),
+            signing: key.map(|k| SigningData::from_config(SigningConfig::new(k, 0, true, false))),
         })
     }
 
@@ -193,21 +229,24 @@ impl Gateway {
     /// Handles one UDP datagram from the ground station; returns the frames
     /// to answer with (command acknowledgements).
     pub fn datagram(&mut self, bytes: &[u8]) -> Vec<Vec<u8>> {
-        let mut reader = MavlinkReader::new(bytes);
+        // The reader skips frames without a valid signature: counting the
+        // frames without checking first tells how many it refused.
+        let frames = frames_of(bytes, None).len();
         let mut replies = Vec::new();
-        let mut frames = 0;
-        loop {
-            match reader.read_any_message::<MavMessage>() {
-                Ok((_, msg)) => {
-                    frames += 1;
-                    replies.extend(self.message(&msg));
-                }
-                Err(MessageReadError::Io(_)) => break,
-                Err(MessageReadError::Parse(e)) => {
-                    frames += 1;
-                    self.drops.drop(Cause::Undecodable, "udp", e);
-                }
+        let mut taken = 0;
+        for frame in frames_of(bytes, self.signing.as_ref()) {
+            taken += 1;
+            match frame {
+                Ok(msg) => replies.extend(self.message(&msg)),
+                Err(e) => self.drops.drop(Cause::Undecodable, "udp", e),
             }
+        }
+        for _ in taken..frames {
+            self.drops.drop(
+                Cause::Unbound,
+                "udp",
+                "a frame not signed with the gateway's key, or a replay",
+            );
         }
         if frames == 0 {
             let why = format!("{} bytes without a MAVLink frame", bytes.len());
@@ -342,8 +381,26 @@ impl Gateway {
         };
         s.seq = s.seq.wrapping_add(1);
         let mut out = Vec::with_capacity(64);
-        ::mavlink::write_v2_msg(&mut out, header, msg).expect("writing into a Vec cannot fail");
+        ::mavlink::write_v2_msg_signed(&mut out, header, msg, self.signing.as_ref())
+            .expect("writing into a Vec cannot fail");
         out
+    }
+}
+
+/// Every frame in a datagram the reader takes (with `signing`: only validly
+/// signed ones), as a message or why its payload does not parse.
+fn frames_of(
+    bytes: &[u8],
+    signing: Option<&SigningData>,
+) -> Vec<Result<MavMessage, ::mavlink::error::ParserError>> {
+    let mut reader = MavlinkReader::new(bytes);
+    let mut out = Vec::new();
+    loop {
+        match reader.read_any_message_signed::<MavMessage>(signing) {
+            Ok((_, msg)) => out.push(Ok(msg)),
+            Err(MessageReadError::Io(_)) => return out,
+            Err(MessageReadError::Parse(e)) => out.push(Err(e)),
+        }
     }
 }
 
@@ -461,14 +518,65 @@ mod tests {
     }
 
     fn from_gcs(msg: &MavMessage) -> Vec<u8> {
+        signed_from_gcs(msg, None)
+    }
+
+    fn signed_from_gcs(msg: &MavMessage, key: Option<[u8; 32]>) -> Vec<u8> {
         let header = MavHeader {
             system_id: 255,
             component_id: 190,
             sequence: 0,
         };
+        let signing = key.map(|k| SigningData::from_config(SigningConfig::new(k, 1, true, false)));
         let mut out = Vec::new();
-        ::mavlink::write_v2_msg(&mut out, header, msg).unwrap();
+        ::mavlink::write_v2_msg_signed(&mut out, header, msg, signing.as_ref()).unwrap();
         out
+    }
+
+    #[test]
+    fn with_a_key_only_signed_commands_are_taken_and_every_frame_is_signed() {
+        let sc = Scenario::default();
+        let key = [7u8; 32];
+        let mut gw = Gateway::new(sc.clone(), Some(key)).unwrap();
+        let go = reposition(UUV1, sc.geo.lat_lon([20.0, 30.0]), -40.0);
+        assert!(gw.datagram(&from_gcs(&go)).is_empty(), "unsigned");
+        assert!(
+            gw.datagram(&signed_from_gcs(&go, Some([8u8; 32])))
+                .is_empty(),
+            "another key"
+        );
+        assert_eq!(gw.log().counts().unbound, 2);
+        assert!(gw.take_relay().is_empty());
+        let replies = gw.datagram(&signed_from_gcs(&go, Some(key)));
+        assert_eq!(gw.take_relay().len(), 1);
+        // MAVLink 2's incompatibility flags (byte 2): 0x01, signed.
+        let [ack] = &replies[..] else {
+            panic!("{replies:?}")
+        };
+        assert_eq!(ack[2] & 0x01, 0x01);
+        assert!(gw.heartbeats().iter().all(|f| f[2] & 0x01 == 0x01));
+    }
+
+    #[test]
+    fn a_signing_key_file_is_64_hex_digits() {
+        let dir = std::env::temp_dir().join(format!("hhma-key-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("key");
+        std::fs::write(&file, format!("{}\n", "0a".repeat(32))).unwrap();
+        assert_eq!(signing_key(&file).unwrap(), [10u8; 32]);
+        for bad in ["0a".repeat(31), "zz".repeat(32), "é".repeat(32)] {
+            std::fs::write(&file, bad).unwrap();
+            let err = signing_key(&file).unwrap_err().to_string();
+            assert!(
+                err.contains("expected 64 hex digits") && err.contains("key"),
+                "{err}"
+            );
+        }
+        assert!(signing_key(&dir.join("absent"))
+            .unwrap_err()
+            .to_string()
+            .contains("absent"));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     fn reposition(target: u8, lat_lon: [f64; 2], alt: f32) -> MavMessage {
@@ -500,7 +608,7 @@ mod tests {
     #[test]
     fn positions_are_ned_in_the_geo_frame() {
         let sc = Scenario::default();
-        let mut gw = Gateway::new(sc.clone()).unwrap();
+        let mut gw = Gateway::new(sc.clone(), None).unwrap();
         assert!(gw.telemetry().is_empty(), "no summary yet, no position");
         gw.summary(&sum(10, [20.0, 30.0, -40.0], false));
         gw.telemetry();
@@ -540,7 +648,7 @@ mod tests {
     #[test]
     fn a_go_to_is_an_operator_mtp_until_a_summary_shows_it() {
         let sc = Scenario::default();
-        let mut gw = Gateway::new(sc.clone()).unwrap();
+        let mut gw = Gateway::new(sc.clone(), None).unwrap();
         gw.summary(&sum(5, [0.0, 0.0, -10.0], false));
         let target = sc.geo.lat_lon([20.0, 30.0]);
         assert_eq!(
@@ -580,7 +688,7 @@ mod tests {
     #[test]
     fn bad_ground_station_input_is_counted_and_refused() {
         let sc = Scenario::default();
-        let mut gw = Gateway::new(sc.clone()).unwrap();
+        let mut gw = Gateway::new(sc.clone(), None).unwrap();
         let inside = sc.geo.lat_lon([20.0, 30.0]);
         assert!(gw.datagram(b"\xfd\x09junk").is_empty());
         let mut cut = from_gcs(&reposition(UUV1, inside, -40.0));

@@ -44,6 +44,10 @@ pub struct MavlinkArgs {
     /// Send positions at most this often (seconds; 0: at every summary).
     #[arg(long, default_value_t = 0.1)]
     pub every: f64,
+    /// MAVLink 2 signing with the 32-byte key in FILE (64 hex digits): every
+    /// frame out is signed, and only frames signed with it are taken in.
+    #[arg(long, value_name = "FILE")]
+    pub signing_key: Option<std::path::PathBuf>,
 }
 
 /// What the gateway did, printed as one JSON line when it stops.
@@ -97,7 +101,8 @@ pub async fn run(args: MavlinkArgs) -> Result<()> {
     };
     let every = Duration::try_from_secs_f64(args.every)
         .map_err(|_| usage(format!("--every {}: expected seconds ≥ 0", args.every)))?;
-    let mut gw = Gateway::new(sc).map_err(usage)?;
+    let key = args.signing_key.as_deref().map(gateway::signing_key);
+    let mut gw = Gateway::new(sc, key.transpose().map_err(usage)?).map_err(usage)?;
     let socket = UdpSocket::bind(bind)
         .await
         .map_err(|e| anyhow::anyhow!("binding UDP {bind}: {e}"))?;
