@@ -695,3 +695,92 @@ fn bayes_finds_the_target_in_99_percent_of_200_episodes() {
     let rate = bayes["success_rate"].as_f64().unwrap();
     assert!(rate >= 0.99, "bayes found {:.1} %", 100.0 * rate);
 }
+
+/// `hhma ARGS` run from `dir` (not the checkout) with no ONNX Runtime to find.
+fn hhma_outside_the_checkout(dir: &Path, args: &[&str]) -> Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_hhma"))
+        .args(args)
+        .current_dir(dir)
+        .env_remove("ORT_DYLIB_PATH")
+        .env_remove("HHMA_HOME")
+        .output()
+        .expect("hhma runs")
+}
+
+#[test]
+fn without_onnx_runtime_a_policy_load_names_the_library_search_and_the_fix() {
+    let d = scratch("no-ort");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let file = |rel: &str| root.join(rel).to_string_lossy().into_owned();
+    let (cfg, moving) = (file("configs/paper.toml"), file("models/moving.onnx"));
+    let (estimating, planning) = (file("models/estimating.onnx"), file("models/planning.onnx"));
+    let eval = |backend: &str| {
+        hhma_outside_the_checkout(
+            &d,
+            &[
+                "eval",
+                "--planner",
+                "rl",
+                "--episodes",
+                "1",
+                "--max-time",
+                "5",
+                "--config",
+                &cfg,
+                "--moving-policy",
+                &moving,
+                "--estimating-policy",
+                &estimating,
+                "--planning-policy",
+                &planning,
+                "--backend",
+                backend,
+                "--out",
+                d.join("eval").to_str().unwrap(),
+            ],
+        )
+    };
+    let search_and_fix = [
+        "ORT_DYLIB_PATH is unset",
+        "no .venv with the onnxruntime package was found",
+        d.to_str().unwrap(),
+        "bash scripts/setup-python.sh",
+        "--features hhma-agents/tract",
+    ];
+    assert_usage_error(&eval("onnxruntime"), &search_and_fix);
+    // `auto` falls back to tract where it is built; where it is not, the
+    // cause to fix is ONNX Runtime's, not the missing fallback.
+    let auto = eval("auto");
+    let err = String::from_utf8_lossy(&auto.stderr);
+    if err.contains("this build has no tract engine") {
+        assert_usage_error(&auto, &search_and_fix);
+    } else {
+        assert_ok(&auto);
+        assert!(
+            err.contains("running on tract"),
+            "no fallback warning: {err}"
+        );
+    }
+}
+
+#[test]
+fn a_relative_default_path_outside_the_checkout_says_where_it_was_looked_for() {
+    let d = scratch("outside");
+    let out = hhma_outside_the_checkout(&d, &["eval", "--planner", "parallel", "--episodes", "1"]);
+    let cwd = format!("relative to the current directory {}", d.display());
+    assert_usage_error(&out, &["configs/paper.toml", &cwd, "checkout's root"]);
+    let cfg = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/paper.toml");
+    let out = hhma_outside_the_checkout(
+        &d,
+        &[
+            "eval",
+            "--planner",
+            "rl",
+            "--episodes",
+            "1",
+            "--config",
+            cfg.to_str().unwrap(),
+        ],
+    );
+    assert_usage_error(&out, &["models/moving.onnx: no such policy file", &cwd]);
+}

@@ -231,10 +231,22 @@ impl Default for Scenario {
     }
 }
 
+/// For an error about a relative path: where it was looked for, since the
+/// defaults (`configs/…`, `models/…`) are relative to the checkout's root.
+pub fn relative_hint(path: &Path) -> String {
+    match std::env::current_dir() {
+        Ok(cwd) if path.is_relative() => format!(
+            " (relative to the current directory {}: run from the checkout's root or give the full path)",
+            cwd.display()
+        ),
+        _ => String::new(),
+    }
+}
+
 /// A scenario that cannot be used, with the file, key and what is allowed.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("{file}: cannot read: {source}")]
+    #[error("{file}: cannot read: {source}{}", relative_hint(file))]
     Read {
         file: PathBuf,
         source: std::io::Error,

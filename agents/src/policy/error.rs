@@ -16,7 +16,7 @@ use super::runtime::Backend;
 #[derive(Debug, thiserror::Error)]
 pub enum PolicyError {
     /// The policy path does not exist.
-    #[error("{}: no such policy file", path.display())]
+    #[error("{}: no such policy file{}", path.display(), hhma_sim::config::relative_hint(path))]
     NotFound { path: PathBuf },
 
     /// Reading or writing the file failed for another reason.

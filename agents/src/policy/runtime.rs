@@ -101,30 +101,40 @@ fn runtime(requested: Backend) -> Result<Runtime, PolicyError> {
         }
         return Ok(rt.clone());
     }
-    let (rt, library) = match requested {
-        Backend::OnnxRuntime => init_onnxruntime()?,
-        Backend::Tract => init_tract()?,
-        Backend::Auto => init_onnxruntime().or_else(|e| {
-            tracing::warn!("{e}; falling back to tract");
-            init_tract()
-        })?,
+    let init = match requested {
+        Backend::OnnxRuntime => init_onnxruntime(),
+        Backend::Tract => init_tract(),
+        // Without tract the first cause is the one to fix: report both.
+        Backend::Auto => init_onnxruntime().or_else(|ort| match init_tract() {
+            Ok(tract) => {
+                tracing::warn!("policy backend onnxruntime unavailable: {ort}; running on tract");
+                Ok(tract)
+            }
+            Err(tract) => Err(format!("{ort}; and {tract}")),
+        }),
     };
+    let (rt, library) = init.map_err(|reason| PolicyError::BackendUnavailable {
+        requested,
+        reason: format!("{reason}; {BACKEND_FIX}"),
+    })?;
     tracing::info!(backend = %rt.backend, %library, build = ort::info(), "policy runtime loaded");
     *slot = Some(rt.clone());
     Ok(rt)
 }
 
-fn init_onnxruntime() -> Result<(Runtime, String), PolicyError> {
-    let unavailable = |reason: String| PolicyError::BackendUnavailable {
-        requested: Backend::OnnxRuntime,
-        reason,
-    };
-    let path = find_onnxruntime().map_err(unavailable)?;
+/// What a user does when no engine comes up: every backend error ends with it.
+const BACKEND_FIX: &str = "fix: run `bash scripts/setup-python.sh` in the checkout \
+     (a .venv with the onnxruntime wheel), or set ORT_DYLIB_PATH to a libonnxruntime.so, \
+     or use a build with `--features hhma-agents/tract` (pure Rust, `--backend tract`)";
+
+/// Each engine's bring-up: `Err` is why it cannot run here.
+fn init_onnxruntime() -> Result<(Runtime, String), String> {
+    let path = find_onnxruntime()?;
     let env = ort::init_from(&path)
-        .map_err(|e| unavailable(e.to_string()))?
+        .map_err(|e| e.to_string())?
         .with_name("hhma")
         .build()
-        .map_err(|e| unavailable(format!("{}: {e}", path.display())))?;
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     Ok((
         Runtime {
             backend: Backend::OnnxRuntime,
@@ -135,33 +145,24 @@ fn init_onnxruntime() -> Result<(Runtime, String), PolicyError> {
 }
 
 #[cfg(not(feature = "tract"))]
-fn init_tract() -> Result<(Runtime, String), PolicyError> {
-    Err(PolicyError::BackendUnavailable {
-        requested: Backend::Tract,
-        reason: TRACT_NOT_BUILT.into(),
-    })
+fn init_tract() -> Result<(Runtime, String), String> {
+    Err("this build has no tract engine".into())
 }
 
-/// Why tract cannot run in a build without the `tract` feature.
+/// Why `hhma inspect` cannot cross-check on tract without the `tract` feature.
 #[cfg(not(feature = "tract"))]
 pub(super) const TRACT_NOT_BUILT: &str =
     "this build has no tract engine (rebuild with `--features hhma-agents/tract`)";
 
 #[cfg(feature = "tract")]
-fn init_tract() -> Result<(Runtime, String), PolicyError> {
-    let unavailable = |reason: String| PolicyError::BackendUnavailable {
-        requested: Backend::Tract,
-        reason,
-    };
+fn init_tract() -> Result<(Runtime, String), String> {
     if !ort::set_api(ort_tract::api()) {
-        return Err(unavailable(
-            "another ONNX Runtime API is already installed in this process".into(),
-        ));
+        return Err("another ONNX Runtime API is already installed in this process".into());
     }
     let env = ort::init()
         .with_name("hhma")
         .build()
-        .map_err(|e| unavailable(e.to_string()))?;
+        .map_err(|e| e.to_string())?;
     Ok((
         Runtime {
             backend: Backend::Tract,
@@ -206,7 +207,7 @@ fn find_onnxruntime() -> Result<PathBuf, String> {
         .ok_or_else(|| {
             format!(
                 "no ONNX Runtime library: ORT_DYLIB_PATH is unset and no .venv with the onnxruntime package was found \
-                 in HHMA_HOME or above {} (run scripts/setup-python.sh)",
+                 in HHMA_HOME or above {}",
                 starts.iter().flatten().map(|p| p.display().to_string()).collect::<Vec<_>>().join(" or ")
             )
         })
