@@ -171,3 +171,48 @@ fn adopt_refuses_what_does_not_fit_with_one_line() {
         assert!(!out.exists(), "nothing written for {}", file.display());
     }
 }
+
+/// An SB3 PPO actor exported as it comes has no clip (SB3 clips in
+/// `predict()`): adopted as physical, its raw means would be replaced by the
+/// brake on almost every tick, so adopt refuses it, naming the fix; with that
+/// fix (`--squash clip`) every probe action is inside the bounds.
+#[test]
+fn physical_actions_mostly_outside_the_bounds_are_refused_until_clipped() {
+    let d = scratch("adopt-physical");
+    let Some(raw) = torch_like(&d, "unclipped", (9, 5), &[]) else {
+        return;
+    };
+    let out = d.join("moving.onnx");
+    let adopt = |extra: &[&str]| {
+        let args = [
+            &["policy", "adopt", raw.to_str().unwrap(), "--role", "moving"][..],
+            &["--action-scale", "physical", "--out", out.to_str().unwrap()],
+            extra,
+        ]
+        .concat();
+        hhma(&args)
+    };
+    let res = adopt(&[]);
+    let err = String::from_utf8_lossy(&res.stderr);
+    assert_eq!(res.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    for needle in [
+        "probe actions fall outside the moving policy's bounds (first: moving action component",
+        "replaced by the brake",
+        "not kept",
+        "adopt with --squash clip",
+        "--action-scale normalised",
+    ] {
+        assert!(err.contains(needle), "missing {needle:?} in {err}");
+    }
+    assert!(!out.exists(), "the refused file is not left behind");
+
+    let text = stdout(&adopt(&["--squash", "clip"]));
+    for needle in [
+        "actions     physical, clipped onto au [-0.4, 0.4]",
+        "hhma.adopted_from = unclipped.onnx (from pytorch 2.5.0; physical actions, clip)",
+        "64 rows on onnxruntime: 0 outside the action bounds",
+    ] {
+        assert!(text.contains(needle), "missing {needle:?} in {text}");
+    }
+}

@@ -33,7 +33,8 @@ struct AdoptArgs {
     action_scale: Scale,
     /// How normalised outputs are brought into [-1, 1] before the unscaling:
     /// clip (SB3's PPO; harmless after a final tanh) or tanh (a pre-squash mean).
-    /// Default: clip.
+    /// Default: clip. With physical actions only clip applies: each component
+    /// clamped onto the role's bounds (default: written unchanged).
     #[arg(long, value_enum)]
     squash: Option<SquashArg>,
     /// The policy file to write.
@@ -54,7 +55,9 @@ enum SquashArg {
 }
 
 /// A network that does not fit is a usage error (exit 2, one line); a written
-/// file that then fails its inspection exits 1, like `hhma inspect`.
+/// file that then fails its inspection exits 1, like `hhma inspect`. A file
+/// most of whose probe actions fall outside the role's bounds would brake on
+/// every such tick, so it is removed and refused (exit 2) with the fix.
 pub fn run(a: Args) -> Result<()> {
     match a.cmd {
         Cmd::Adopt(a) => adopt(a),
@@ -62,21 +65,45 @@ pub fn run(a: Args) -> Result<()> {
 }
 
 fn adopt(a: AdoptArgs) -> Result<()> {
-    let actions = match (a.action_scale, a.squash) {
-        (Scale::Physical, Some(_)) => {
-            return Err(usage(
-                "--squash applies to normalised actions; physical ones are written unchanged",
-            ))
-        }
-        (Scale::Physical, None) => ActionScale::Physical,
-        (Scale::Normalised, Some(SquashArg::Tanh)) => ActionScale::Normalised(Squash::Tanh),
-        (Scale::Normalised, _) => ActionScale::Normalised(Squash::Clip),
-    };
+    let actions =
+        match (a.action_scale, a.squash) {
+            (Scale::Physical, Some(SquashArg::Tanh)) => return Err(usage(
+                "--squash tanh gives actions in [-1, 1]: use it with --action-scale normalised; \
+                 physical actions take --squash clip (onto the role's bounds) or none",
+            )),
+            (Scale::Physical, Some(SquashArg::Clip)) => ActionScale::Physical { clip: true },
+            (Scale::Physical, None) => ActionScale::Physical { clip: false },
+            (Scale::Normalised, Some(SquashArg::Tanh)) => ActionScale::Normalised(Squash::Tanh),
+            (Scale::Normalised, _) => ActionScale::Normalised(Squash::Clip),
+        };
     let adoption = policy::adopt(&a.input, a.role, actions, &a.out).map_err(usage)?;
     println!("{adoption}");
-    match policy::inspect(&a.out) {
-        Ok(report) => println!("{report}"),
+    let report = match policy::inspect(&a.out) {
+        Ok(report) => report,
         Err(e) => bail!("{e} (the file was written; `hhma inspect` shows the same)"),
+    };
+    println!("{report}");
+    let (out, rows) = (report.rows_out_of_bounds, report.rows);
+    if out == 0 {
+        return Ok(());
     }
+    let what = format!(
+        "{out} of {rows} probe actions fall outside the {} policy's bounds (first: {}); \
+         on a vehicle each is replaced by the brake",
+        a.role,
+        report.first_violation.as_deref().unwrap_or("?"),
+    );
+    let fix = "a torch.onnx.export of an SB3 actor has no clip (SB3 clips in predict()): \
+               adopt with --squash clip, or train on actions rescaled to [-1, 1] and adopt with \
+               --action-scale normalised";
+    if out * 2 > rows {
+        std::fs::remove_file(&a.out)?;
+        return Err(usage(format!(
+            "{}: {what}; {} not kept. Fix: {fix}",
+            a.input.display(),
+            a.out.display()
+        )));
+    }
+    eprintln!("warning: {what}. If that is not intended: {fix}");
     Ok(())
 }

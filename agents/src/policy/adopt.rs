@@ -27,8 +27,10 @@ use super::PolicyError;
 /// What the network's output means.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ActionScale {
-    /// Already in the contract's physical units: written as it is.
-    Physical,
+    /// Already in the contract's physical units: written as it is, or with
+    /// `clip` clamped per component onto the role's bounds (what SB3's
+    /// `predict()` does outside the graph for an actor trained on them).
+    Physical { clip: bool },
     /// Normalised to [−1, 1], as Stable-Baselines3 trains; squashed, then
     /// mapped onto the role's `[action_low, action_high]` per component.
     Normalised(Squash),
@@ -128,7 +130,8 @@ pub fn adopt(
 
     // The network's output keeps a name of ours when the tail follows it.
     let net_output = match actions {
-        ActionScale::Physical => OUTPUT_NAME.to_string(),
+        ActionScale::Physical { clip: false } => OUTPUT_NAME.to_string(),
+        ActionScale::Physical { clip: true } => format!("{PREFIX}physical"),
         ActionScale::Normalised(_) => format!("{PREFIX}normalised"),
     };
     let mut renames = vec![
@@ -169,6 +172,26 @@ pub fn adopt(
         .expect("renamed above");
     graph.input[input_at] = batch_value(INPUT_NAME, role.obs_dim());
     graph.output = vec![batch_value(OUTPUT_NAME, role.act_dim())];
+    if actions == (ActionScale::Physical { clip: true }) {
+        // ONNX's Clip takes scalar bounds; Max then Min broadcast per component.
+        let (low, high) = (
+            format!("{PREFIX}action_low"),
+            format!("{PREFIX}action_high"),
+        );
+        let raised = format!("{PREFIX}raised");
+        graph
+            .initializer
+            .push(tensor(&low, &[role.act_dim()], role.action_low()));
+        graph
+            .initializer
+            .push(tensor(&high, &[role.act_dim()], role.action_high()));
+        graph
+            .node
+            .push(op("Max", &[&net_output, &low], &raised, vec![]));
+        graph
+            .node
+            .push(op("Min", &[&raised, &high], OUTPUT_NAME, vec![]));
+    }
     if let ActionScale::Normalised(squash) = actions {
         let squashed = format!("{PREFIX}squashed");
         graph.node.push(match squash {
@@ -475,7 +498,8 @@ fn sparse_tensors(s: &mut SparseTensorProto, f: &mut TensorFn<'_>) -> Result<(),
 impl fmt::Display for ActionScale {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            ActionScale::Physical => f.write_str("physical actions"),
+            ActionScale::Physical { clip: false } => f.write_str("physical actions"),
+            ActionScale::Physical { clip: true } => f.write_str("physical actions, clip"),
             ActionScale::Normalised(Squash::Tanh) => f.write_str("normalised actions, tanh"),
             ActionScale::Normalised(Squash::Clip) => f.write_str("normalised actions, clip"),
         }
@@ -510,7 +534,12 @@ impl fmt::Display for Adoption {
             .collect::<Vec<_>>()
             .join(", ");
         match self.actions {
-            ActionScale::Physical => writeln!(f, "actions     physical, written unchanged")?,
+            ActionScale::Physical { clip: false } => {
+                writeln!(f, "actions     physical, written unchanged")?
+            }
+            ActionScale::Physical { clip: true } => {
+                writeln!(f, "actions     physical, clipped onto {bounds}")?
+            }
             ActionScale::Normalised(squash) => writeln!(
                 f,
                 "actions     normalised: {}, then low + (a + 1)·(high − low)/2 onto {bounds}",
@@ -571,7 +600,7 @@ mod tests {
             let err = adopt(
                 &path,
                 Role::Moving,
-                ActionScale::Physical,
+                ActionScale::Physical { clip: false },
                 &dir.path().join("out.onnx"),
             )
             .unwrap_err();

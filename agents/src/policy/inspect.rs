@@ -42,6 +42,9 @@ pub struct InspectReport {
     pub rows: usize,
     /// Rows with an action outside the role's bounds (see [`Role::check_action`]).
     pub rows_out_of_bounds: usize,
+    /// The first of those rows' violations (component, value, bounds), for
+    /// a message that shows how far out the actions are.
+    pub first_violation: Option<String>,
     /// Agreement with the second engine.
     pub cross_check: CrossCheck,
 }
@@ -56,10 +59,10 @@ pub fn inspect(path: impl AsRef<Path>) -> Result<InspectReport, PolicyError> {
     let mut policy = Policy::load(path, role, Backend::Auto)?;
     let obs = inspection_batch(role);
     let actions = policy.run(&obs, INSPECT_ROWS)?;
-    let rows_out_of_bounds = actions
+    let violations: Vec<PolicyError> = actions
         .chunks_exact(role.act_dim())
-        .filter(|a| role.check_action(a).is_err())
-        .count();
+        .filter_map(|a| role.check_action(a).err())
+        .collect();
     let cross_check = match policy.backend() {
         Backend::OnnxRuntime => second_opinion(path, role, &obs, &actions)?,
         other => CrossCheck::Unavailable(format!(
@@ -70,7 +73,8 @@ pub fn inspect(path: impl AsRef<Path>) -> Result<InspectReport, PolicyError> {
         model: policy.info().clone(),
         backend: policy.backend(),
         rows: INSPECT_ROWS,
-        rows_out_of_bounds,
+        rows_out_of_bounds: violations.len(),
+        first_violation: violations.first().map(ToString::to_string),
         cross_check,
     })
 }
