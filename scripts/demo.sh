@@ -18,3 +18,5 @@ hhma="$CARGO_TARGET_DIR/debug/hhma"
 # the oracle on 200 seeded episodes each, beside the paper's published figures.
 "$hhma" eval --config configs/paper.toml --protocol paper --planner all --episodes 200 --out out/demo-eval
 echo "picture: out/demo/trajectory.png; tables: out/demo-eval/eval.csv, out/demo-eval/eval.json"
+# The build stays in the target directory; say how to call it as `hhma`.
+echo "hhma is $hhma; to run it as \`hhma\` (as docs/ does): export PATH=\"$CARGO_TARGET_DIR/debug:\$PATH\""

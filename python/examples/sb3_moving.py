@@ -5,9 +5,11 @@ export it with torch.onnx.export, make it a contract file with
 Needs torch and stable-baselines3 (large: torch pulls CUDA wheels), so the test
 suite does not run it:
 
-    python -m venv /tmp/sb3 && /tmp/sb3/bin/pip install torch stable-baselines3 onnx onnxscript
-    /tmp/sb3/bin/pip install ./python
+    python3 -m venv /tmp/sb3 && /tmp/sb3/bin/pip install torch stable-baselines3 onnx onnxscript ./python
     /tmp/sb3/bin/python python/examples/sb3_moving.py --steps 300000 --out out/sb3
+
+Run it from the checkout's root after `bash scripts/demo.sh`: the hhma binary
+is found on PATH or where the scripts built it (`--hhma PATH` names another).
 
 The policy acts in [-1, 1] (gymnasium's RescaleAction in front of the env), as
 SB3 recommends, so the exported network's actions are normalised: `adopt
@@ -16,8 +18,11 @@ onto the contract's bounds, exactly what SB3's predict() does before acting.
 """
 
 import argparse
+import os
 import pathlib
+import shutil
 import subprocess
+import sys
 import time
 
 import gymnasium as gym
@@ -42,6 +47,25 @@ class Actor(torch.nn.Module):
         return self.policy.action_net(latent_pi)
 
 
+def find_hhma(given):
+    """The hhma binary: --hhma, else `hhma` on PATH, else the one the repo's
+    scripts built (`$CARGO_TARGET_DIR`, default ~/.cache/hhma-target)."""
+    if given:
+        found = shutil.which(given)
+        if not found:
+            sys.exit(f"--hhma {given}: no such executable")
+        return found
+    targets = [os.environ.get("CARGO_TARGET_DIR"), os.path.expanduser("~/.cache/hhma-target")]
+    candidates = [shutil.which("hhma")] + [
+        os.path.join(t, profile, "hhma") for t in targets if t for profile in ("release", "debug")
+    ]
+    for c in candidates:
+        if c and os.access(c, os.X_OK):
+            return c
+    sys.exit("hhma binary not found on PATH nor in $CARGO_TARGET_DIR or ~/.cache/hhma-target: "
+             "run `bash scripts/demo.sh` (or `cargo build --locked --bins`) first, or pass --hhma PATH")
+
+
 def normalised_env(rank):
     return gym.wrappers.RescaleAction(hhma.MovingEnv(seed=rank), -1.0, 1.0)
 
@@ -52,9 +76,12 @@ def main():
     ap.add_argument("--envs", type=int, default=8)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/sb3"))
-    ap.add_argument("--hhma", default="hhma", help="the hhma binary")
+    ap.add_argument("--hhma", help="the hhma binary (default: on PATH, else the scripts' build)")
     ap.add_argument("--episodes", type=int, default=100)
     a = ap.parse_args()
+    # Found before training, so a missing binary costs no training run.
+    a.hhma = find_hhma(a.hhma)
+    print(f"hhma: {a.hhma}")
     a.out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(a.seed)
 
@@ -83,6 +110,9 @@ def main():
 
     raw = a.out / "sb3-moving-raw.onnx"
     actor = Actor(model.policy).eval()
+    # torch 2.x's exporter: opset 20, input `observation` (forward's argument
+    # name), batch fixed at 1, weights in sb3-moving-raw.onnx.data; adopt
+    # handles all four.
     torch.onnx.export(actor, torch.zeros(1, hhma.contract().obs_dim), str(raw))
     adopted = a.out / "sb3-moving.onnx"
     subprocess.run([a.hhma, "policy", "adopt", str(raw), "--role", "moving",
