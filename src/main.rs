@@ -11,10 +11,10 @@ mod recording;
 mod replay;
 mod stats;
 
-use clap::{Parser, Subcommand};
+use clap::Subcommand;
 use std::process::ExitCode;
 
-#[derive(Parser)]
+#[derive(clap::Parser)]
 #[command(
     name = "hhma",
     version,
@@ -64,7 +64,7 @@ enum Cmd {
 /// Exit code 0, 2 for bad usage or configuration (one line), 1 for anything else:
 /// the mapping every hhma binary shares.
 fn main() -> ExitCode {
-    hhma_node::exit_code(match Cli::parse().cmd {
+    hhma_node::exit_code(match hhma_node::parse_args::<Cli>().cmd {
         Cmd::Eval(a) => cmd::eval::run(a),
         Cmd::Episode(a) => cmd::episode::run(a),
         Cmd::Sweep(a) => cmd::sweep::run(a),

@@ -351,11 +351,10 @@ async fn run(role: Role, args: AgentArgs, spec: Spec) -> Result<()> {
 /// A binary's main: parses its flags, runs until SIGINT/SIGTERM, prints an
 /// [`AgentReport`] and maps errors to exit codes.
 pub fn main(role: Role) -> std::process::ExitCode {
-    use clap::Parser;
     crate::init_logging();
     let (args, spec) = match role {
         Role::Uuv => {
-            let c = UuvCli::parse();
+            let c = crate::parse_args::<UuvCli>();
             let files = c.policies.given();
             (
                 c.common,
@@ -366,7 +365,7 @@ pub fn main(role: Role) -> std::process::ExitCode {
             )
         }
         Role::Usv => {
-            let c = UsvCli::parse();
+            let c = crate::parse_args::<UsvCli>();
             let files = c.policies.given();
             let planner = Some(c.planner);
             (c.common, Spec { planner, files })
@@ -375,7 +374,7 @@ pub fn main(role: Role) -> std::process::ExitCode {
         Role::Uav => {
             let files = PolicyFiles::geometric();
             (
-                UavCli::parse().common,
+                crate::parse_args::<UavCli>().common,
                 Spec {
                     planner: None,
                     files,

@@ -45,6 +45,19 @@ pub fn usage(e: impl std::fmt::Display) -> anyhow::Error {
     UsageError(e.to_string()).into()
 }
 
+/// Set in the environment, every hhma binary parses its flags and exits 0
+/// without running: tests/docs.rs checks the docs' command lines this way.
+pub const PARSE_ONLY: &str = "HHMA_PARSE_ONLY";
+
+/// Parses a binary's flags (clap's errors exit 2), then honours [`PARSE_ONLY`].
+pub fn parse_args<T: clap::Parser>() -> T {
+    let args = T::parse();
+    if std::env::var_os(PARSE_ONLY).is_some() {
+        std::process::exit(0);
+    }
+    args
+}
+
 /// Maps a node's result to its exit code: 0 success, 2 bad usage, 1 anything else,
 /// printing the error chain on one line.
 pub fn exit_code(result: anyhow::Result<()>) -> std::process::ExitCode {

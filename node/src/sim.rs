@@ -482,9 +482,8 @@ pub async fn run(args: SimArgs) -> Result<()> {
 
 /// `hhma-sim`'s main: parses flags, runs, maps errors to exit codes.
 pub fn main() -> std::process::ExitCode {
-    use clap::Parser;
     crate::init_logging();
-    let args = SimArgs::parse();
+    let args: SimArgs = crate::parse_args();
     crate::exit_code(crate::block_on(run(args)))
 }
 
