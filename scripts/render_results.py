@@ -66,7 +66,7 @@ PAPER = {"rl": (0.97, 113.72), "parallel": (0.7837, 1505.26), "dense-parallel": 
 
 def table2(data):
     out = ["## Table II under the paper's protocol", ""]
-    if not have(data, "table2", "table.md"):
+    if not have(data, "table2", "eval.json"):
         return out + [missing("table2")]
     table = open(os.path.join(data, "table2", "table.md")).read().strip()
     ours = {p["planner"]: p for p in load(os.path.join(data, "table2", "eval.json"))["planners"]}
@@ -168,6 +168,10 @@ def generalisation(data):
             "point*, the formation's prior centre, and a USV that has heard none of its UUVs goes to the "
             "surface over it ([architecture](architecture.md#usv-and-uav)); without that, formations that "
             "start or end a pursuit out of range were lost for good.",
+            "- **The slowest `bayes` episode** on `paper.toml` at commit 8ba2f53 was seed 858 "
+            "([its trajectories](figures/bayes-slowest-paper-seed858.png), `hhma episode --planner bayes "
+            "--seed 858 --max-time 1000 --motion kinematic`): its target lies at the region's west edge; "
+            "the UUVs started east of the middle and cleared the middle first.",
             "- **The sweep column** is the same on the sonar and link cells because a sweep's path ignores "
             "both and its success needs a detection within 10 m, which every one of those sonars makes.",
             ""]
@@ -403,7 +407,7 @@ def performance_page(data, quick):
 
 def readme_block(data, met):
     out = [README_BEGIN, ""]
-    if have(data, "table2", "table.md"):
+    if have(data, "table2", "eval.json"):
         p = load(os.path.join(data, "table2", "provenance.json"))
         out += [f"**Table II under the paper's protocol** (`{p['command']}`, commit {p['commit']}; "
                 "[docs/results.md](docs/results.md#table-ii-under-the-papers-protocol)):", "",
