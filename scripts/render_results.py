@@ -91,7 +91,7 @@ def table2(data):
                    f"{b['mean_success_time_s']:.2f} s ({b['mean_success_time_s'] / oracle['mean_success_time_s']:.2f}× the oracle).")
     if ratios:
         out.append(f"- The sweeps take {min(ratios):.2f}–{max(ratios):.2f}× the paper's times, so our "
-                   "increments are larger than the paper's: our `rl` is faster and our sweeps slower than its.")
+                   "increments are larger than the paper's: our `rl` is faster and our sweeps slower than the paper's.")
     out += [
         "- `homing` is the rule-based teacher the shipped π^E/π^P pair is cloned from: a Kalman estimate "
         "of the sonar fixes, a sweep circling it and, once a fix narrows it, a pursuit through it "
@@ -323,7 +323,7 @@ def bench(data):
             "rate no rehearsal on this machine can beat; the third is real-time pacing's tick jitter.", "",
             open(os.path.join(data, "bench", "bench.md")).read().strip(), "",
             f"![cost per tick against the number of vehicles]({rel(data, 'bench', 'scaling.png')})", "",
-            "A profile of the lockstep (`perf record -a`) finds both cores saturated, about 47 context "
+            "A profile of the lockstep (`perf record -a`, commit 7c38d76) found both cores saturated, about 47 context "
             "switches and 1.3 ms of CPU per tick on the paper scenario, half of it in Zenoh's `rx`/`tx` "
             "runtime threads; fewer Zenoh runtime threads (`ZENOH_RUNTIME`), one tokio worker "
             "(`TOKIO_WORKER_THREADS=1`) and removing the router's QoS rule each changed nothing beyond "
@@ -336,7 +336,7 @@ def criterion(data):
     out = ["## Criterion benchmarks", ""]
     if not have(data, "criterion", "criterion.json"):
         return out + [missing("criterion")]
-    out += [provenance(data, "criterion"), " Medians, one core:", "",
+    out += [provenance(data, "criterion") + " Medians, on one core:", "",
             "| benchmark | median | throughput |", "|---|---:|---:|"]
     for r in load(os.path.join(data, "criterion", "criterion.json")):
         rate = f"{r['elements'] / r['median_ns'] * 1e9 / 1e6:.2f} M/s" if r["elements"] else ""
@@ -345,8 +345,11 @@ def criterion(data):
             "updated with three reports and three MTPs chosen (the drifting case searches 1 000 cells "
             "instead of 12 000). Most of the static cost is the window search, which scores every cell for "
             "each UUV ([architecture](architecture.md#the-bayesian-planner)).",
-            "- `emulator/*` decides link frames: `submit+due` submits and delivers a batch per channel "
-            "model, `ticked` runs the shared acoustic medium (half-duplex, MAC, collisions, fading).",
+            "- `emulator/*` decides the fates of a batch of 4096 frames from one formation's four senders "
+            "(range gate, draws, delay, counters, the delivery queue): `Simple` and `Physical` are the "
+            "`lossy` and `physical` presets, `shared` is `physical` with the shared medium on (half-duplex, "
+            "ALOHA, collisions with capture, Rician fading); `submit+due` takes what is due once after the "
+            "batch, `ticked` before every frame, as the mission loop does (`links/benches/emulator.rs`).",
             "- `uuv` and `world tick` are the simulator's step: 1024 UUVs with sonar and noise, and one "
             "paper-scenario tick.", ""]
     return out

@@ -12,8 +12,8 @@
 #   criterion       cargo bench: the Bayesian planner, the link emulator, the world step
 #
 # A full run stores each step's outputs in docs/data/STEP/ with a
-# provenance.json (command, commit, date, nproc, load) and renders the pages
-# from docs/data/. --quick runs short versions of every step (fewer episodes,
+# provenance.json (command, commit, date, nproc, load at its start and end)
+# and renders the pages from docs/data/. --quick runs short versions of every step (fewer episodes,
 # shorter benches) into out/results-quick/ and renders the pages from there:
 # a check that the whole chain works, not figures to commit (`git checkout
 # docs README.md` or `--render` puts the stored ones back). --render measures
@@ -65,7 +65,7 @@ json.dump({
     "command": command,
     "commit": commit + ("+changes" if dirty else ""),
     "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-    "machine": f"{os.cpu_count()} cores, load {load} at the start",
+    "machine": f"{os.cpu_count()} cores, load {load} at the start, {open('/proc/loadavg').read().split()[0]} at the end",
     "quick": quick == "1",
 }, open(os.path.join(dir, "provenance.json"), "w"), indent=1)
 EOF
@@ -133,7 +133,8 @@ run_criterion() {
     local args=()
     [ "$quick" = 1 ] && args=(--warm-up-time 1 --measurement-time 2)
     step criterion
-    local cmd=(cargo bench --locked -p hhma-agents --bench planner -p hhma-links --bench emulator -p hhma-sim --bench world_step -- "${args[@]}")
+    local cmd=(cargo bench --locked -p hhma-agents --bench planner -p hhma-links --bench emulator -p hhma-sim --bench world_step)
+    [ ${#args[@]} -gt 0 ] && cmd+=(-- "${args[@]}")
     "${cmd[@]}" > "$work/criterion/cargo-bench.log" 2>&1 || { tail -20 "$work/criterion/cargo-bench.log" >&2; exit 1; }
     python3 scripts/render_results.py --collect-criterion "$CARGO_TARGET_DIR/criterion" "$data/criterion/criterion.json"
     provenance "$data/criterion" "${cmd[@]}"
