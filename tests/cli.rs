@@ -707,6 +707,12 @@ fn hhma_outside_the_checkout(dir: &Path, args: &[&str]) -> Output {
         .expect("hhma runs")
 }
 
+/// `hhma eval --planner rl --episodes 1 EXTRA` from `dir`, outside the checkout.
+fn rl_eval_outside_the_checkout(dir: &Path, extra: &[&str]) -> Output {
+    let args = [&["eval", "--planner", "rl", "--episodes", "1"][..], extra].concat();
+    hhma_outside_the_checkout(dir, &args)
+}
+
 #[test]
 fn without_onnx_runtime_a_policy_load_names_the_library_search_and_the_fix() {
     let d = scratch("no-ort");
@@ -714,31 +720,19 @@ fn without_onnx_runtime_a_policy_load_names_the_library_search_and_the_fix() {
     let file = |rel: &str| root.join(rel).to_string_lossy().into_owned();
     let (cfg, moving) = (file("configs/paper.toml"), file("models/moving.onnx"));
     let (estimating, planning) = (file("models/estimating.onnx"), file("models/planning.onnx"));
+    let out = d.join("eval");
     let eval = |backend: &str| {
-        hhma_outside_the_checkout(
-            &d,
-            &[
-                "eval",
-                "--planner",
-                "rl",
-                "--episodes",
-                "1",
-                "--max-time",
-                "5",
-                "--config",
-                &cfg,
-                "--moving-policy",
-                &moving,
-                "--estimating-policy",
-                &estimating,
-                "--planning-policy",
-                &planning,
-                "--backend",
-                backend,
-                "--out",
-                d.join("eval").to_str().unwrap(),
-            ],
-        )
+        let pairs = [
+            ("--max-time", "5"),
+            ("--config", cfg.as_str()),
+            ("--moving-policy", moving.as_str()),
+            ("--estimating-policy", estimating.as_str()),
+            ("--planning-policy", planning.as_str()),
+            ("--backend", backend),
+            ("--out", out.to_str().unwrap()),
+        ];
+        let flags: Vec<&str> = pairs.iter().flat_map(|(k, v)| [*k, *v]).collect();
+        rl_eval_outside_the_checkout(&d, &flags)
     };
     let search_and_fix = [
         "ORT_DYLIB_PATH is unset",
@@ -751,15 +745,12 @@ fn without_onnx_runtime_a_policy_load_names_the_library_search_and_the_fix() {
     // `auto` falls back to tract where it is built; where it is not, the
     // cause to fix is ONNX Runtime's, not the missing fallback.
     let auto = eval("auto");
-    let err = String::from_utf8_lossy(&auto.stderr);
+    let err = String::from_utf8_lossy(&auto.stderr).into_owned();
     if err.contains("this build has no tract engine") {
         assert_usage_error(&auto, &search_and_fix);
     } else {
-        assert_ok(&auto);
-        assert!(
-            err.contains("running on tract"),
-            "no fallback warning: {err}"
-        );
+        let fell_back = auto.status.success() && err.contains("running on tract");
+        assert!(fell_back, "auto did not fall back to tract: {err}");
     }
 }
 
@@ -770,17 +761,6 @@ fn a_relative_default_path_outside_the_checkout_says_where_it_was_looked_for() {
     let cwd = format!("relative to the current directory {}", d.display());
     assert_usage_error(&out, &["configs/paper.toml", &cwd, "checkout's root"]);
     let cfg = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/paper.toml");
-    let out = hhma_outside_the_checkout(
-        &d,
-        &[
-            "eval",
-            "--planner",
-            "rl",
-            "--episodes",
-            "1",
-            "--config",
-            cfg.to_str().unwrap(),
-        ],
-    );
+    let out = rl_eval_outside_the_checkout(&d, &["--config", cfg.to_str().unwrap()]);
     assert_usage_error(&out, &["models/moving.onnx: no such policy file", &cwd]);
 }
