@@ -742,15 +742,18 @@ fn without_onnx_runtime_a_policy_load_names_the_library_search_and_the_fix() {
         "--features hhma-agents/tract",
     ];
     assert_usage_error(&eval("onnxruntime"), &search_and_fix);
-    // `auto` falls back to tract where it is built; where it is not, the
-    // cause to fix is ONNX Runtime's, not the missing fallback.
+    // `auto` falls back to tract where it is built (silently: the CLI sets up
+    // no log output); where it is not, the cause to fix is ONNX Runtime's,
+    // not the missing fallback.
     let auto = eval("auto");
     let err = String::from_utf8_lossy(&auto.stderr).into_owned();
     if err.contains("this build has no tract engine") {
         assert_usage_error(&auto, &search_and_fix);
     } else {
-        let fell_back = auto.status.success() && err.contains("running on tract");
-        assert!(fell_back, "auto did not fall back to tract: {err}");
+        assert!(
+            auto.status.success(),
+            "auto did not fall back to tract: {err}"
+        );
     }
 }
 
