@@ -1,5 +1,5 @@
 //! Whether the sim's router is open to anyone. Without the access control of
-//! README "TLS" the sim cannot tell a vehicle from whoever reaches its port
+//! docs/rehearsal.md "TLS and access control" the sim cannot tell a vehicle from whoever reaches its port
 //! (docs/architecture.md#trust-boundary: such a client can claim a vehicle id
 //! before its agent does, or send operator overrides), so a router listening
 //! beyond loopback without the ACL says so when it starts.
@@ -29,7 +29,7 @@ pub fn open_warning(cfg: &Config) -> Option<String> {
     (!open.is_empty()).then(|| {
         format!(
             "listening on {} without the access control: anyone who reaches this port \
-             can claim a vehicle or send operator overrides; see README \"TLS\"",
+             can claim a vehicle or send operator overrides; see docs/rehearsal.md \"TLS and access control\"",
             open.join(", ")
         )
     })
