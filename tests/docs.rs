@@ -121,7 +121,7 @@ fn command_lines(block: &str) -> Vec<String> {
 }
 
 /// The `hhma*` invocations of one shell line: split as a shell splits words,
-/// cut at a comment, at `&&`, `||`, `|` and `;`, without redirections and
+/// cut at a comment, at `&&`, `||`, `|`, `;` and `&`, without redirections and
 /// leading `VAR=value` assignments.
 fn invocations(line: &str) -> Vec<Vec<String>> {
     let Some(words) = shlex::split(line) else {
@@ -132,7 +132,7 @@ fn invocations(line: &str) -> Vec<Vec<String>> {
     while let Some(w) = words.next() {
         match w.as_str() {
             w if w.starts_with('#') => break,
-            "&&" | "||" | "|" | ";" => commands.push(Vec::new()),
+            "&&" | "||" | "|" | ";" | "&" => commands.push(Vec::new()),
             ">" | ">>" | "2>" | "<" => {
                 words.next();
             }
@@ -293,6 +293,10 @@ fn the_checker_itself_reads_links_anchors_and_command_lines() {
     assert_eq!(
         invocations("bash scripts/demo.sh && hhma-sim --listen tcp/0.0.0.0:7447 > log").len(),
         1
+    );
+    assert_eq!(
+        invocations("hhma-sim --run r1 &   # and the agents"),
+        vec![vec!["hhma-sim", "--run", "r1"]]
     );
     assert_eq!(
         command_lines("hhma eval \\\n  --episodes 3\nls"),
