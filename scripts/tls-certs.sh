@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Generates the certificates of the TLS deployment (README "TLS"): a private CA,
+# Generates the certificates of the TLS deployment (docs/rehearsal.md "TLS and access control"): a private CA,
 # the sim's server certificate, and one client certificate per vehicle of the
 # scenario and one for the operator (`hhma hcc`), each with a Zenoh client
 # configuration that presents it. The router's access control
@@ -21,7 +21,7 @@
 # Run again to add hosts or vehicles: an existing CA in DIR is kept (certificates
 # already handed out stay valid) and every other certificate is issued anew.
 # Delete DIR for a new CA. The keys are written without a passphrase: keep DIR
-# private, and copy to each host only what it needs (README "TLS").
+# private, and copy to each host only what it needs (docs/rehearsal.md "TLS and access control").
 #
 # agent-cert.pem (common name hhma-agent) is the single shared certificate of the
 # TLS-only example (router-tls.json5 / agent-tls.json5, no access control); the
