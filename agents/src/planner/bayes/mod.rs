@@ -6,8 +6,8 @@
 //!   the window of the belief ([`WINDOW_S`] of travel either side of its
 //!   centre) with the most weight per second of travel to it, the turn
 //!   towards it included ([`TRAVEL_BIAS_S`] added to every travel time, so a
-//!   far window with more weight can win over a near one); a claimed window's weight is not counted again for the UUVs after
-//!   it. A UUV keeps its window until another is [`SWITCH_GAIN`] better, so
+//!   far window with more weight can win over a near one); a claimed
+//!   window's weight is not counted again for the UUVs after it. A UUV keeps its window until another is [`SWITCH_GAIN`] better, so
 //!   its MTP changes seldom — every change is frame time on a slow modem. It
 //!   is sent past its window's centre, so it crosses the window at speed with
 //!   the forward-looking sonar clearing what it passes.
@@ -190,11 +190,11 @@ impl BayesPlanner {
     fn search(&mut self, i: usize, from: &Vec3, heading: f64, windows: &mut Windows) -> Vec3 {
         let min_leg = MIN_LEG * self.range;
         let score = |c: usize, w: &Windows| {
-            let distance = (self.belief.centre(c) - from).norm();
+            let d = self.belief.centre(c) - from;
+            let distance = d.norm();
             if distance < min_leg {
                 return 0.0;
             }
-            let d = self.belief.centre(c) - from;
             let turn = (d.y.atan2(d.x) - heading + PI).rem_euclid(TAU) - PI;
             let time = distance / self.speed + turn.abs() / self.yaw_rate;
             w.sum(c, self.window) / (time + TRAVEL_BIAS_S)
@@ -240,11 +240,11 @@ impl Planner for BayesPlanner {
         for (i, view) in input.uuvs.iter().enumerate() {
             let Some(view) = view else { continue };
             let from = view.position();
+            let heading = f64::from(view.report.pose[4]);
             let path = if pursuing {
-                let heading = f64::from(view.report.pose[4]);
                 self.pursue(i, &from, heading, &mean, &velocity)
             } else {
-                vec![self.search(i, &from, f64::from(view.report.pose[4]), &mut windows)]
+                vec![self.search(i, &from, heading, &mut windows)]
             };
             plan.waypoints[i] = path
                 .iter()
