@@ -162,9 +162,15 @@ fn the_search_env_passes_pettingzoo_and_plays_run_episodes_episode() {
             "digests": digests,
         })
     };
+    // The error names the directory a relative path was resolved against:
+    // the Python check runs from the repository's root, this test from
+    // python/, so the reference names the root as the check will.
+    let here = std::env::current_dir().unwrap().display().to_string();
+    let root = repo().canonicalize().unwrap().display().to_string();
     let missing = Scenario::from_file(Path::new("configs/nope.toml"))
         .unwrap_err()
-        .to_string();
+        .to_string()
+        .replace(&here, &root);
     check(
         "check_search.py",
         serde_json::json!({
